@@ -1,0 +1,53 @@
+"""Typed exceptions of wdpss-opt.
+
+Every error a user can cause derives from :class:`WdpssError`; input errors are also
+``ValueError`` so generic code that catches ``ValueError`` keeps working.
+"""
+
+from __future__ import annotations
+
+
+class WdpssError(Exception):
+    """Base class of every error raised on purpose by wdpss-opt."""
+
+
+class InputError(WdpssError, ValueError):
+    """A value passed in (array, option, file entry) is unusable."""
+
+
+class FileFieldError(InputError):
+    """An input file is wrong: the message names the file, the field and the reason."""
+
+    def __init__(self, file: object, field: str, reason: str) -> None:
+        self.file = str(file)
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{self.file}: {field}: {reason}")
+
+
+class GeometryError(FileFieldError):
+    """A geometry file (or a geometry built in code) is invalid."""
+
+
+class ScenarioError(FileFieldError):
+    """A scenario file (sweep, tracking run, wind case) is invalid."""
+
+
+class AeroDataError(FileFieldError):
+    """An aerodynamic coefficient file is invalid."""
+
+
+class KinematicsError(WdpssError):
+    """Forward kinematics failed: lengths no pose can produce, or no convergence."""
+
+
+class TopologyError(WdpssError):
+    """The geometry does not have the topology a closed-form method needs."""
+
+
+class InfeasibleError(WdpssError):
+    """A request cannot be met; the message names the constraint that cannot be satisfied."""
+
+
+class SolverError(WdpssError):
+    """A numerical solver failed for a reason other than proven infeasibility."""
