@@ -19,7 +19,13 @@ import numpy as np
 from .errors import GeometryError
 
 _TOP_KEYS = {
-    "name", "gravity", "platform", "actuators", "home", "wires", "description",
+    "name",
+    "gravity",
+    "platform",
+    "actuators",
+    "home",
+    "wires",
+    "description",
     "allow_repeated_wires",
 }
 _PLATFORM_KEYS = {"mass", "inertia", "com"}
@@ -122,8 +128,11 @@ def _check_keys(src: str, where: str, table: Any, allowed: set[str], required: s
         raise _err(src, where, "must be a table")
     unknown = sorted(set(table) - allowed)
     if unknown:
-        raise _err(src, f"{where}.{unknown[0]}" if where else unknown[0],
-                   f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        raise _err(
+            src,
+            f"{where}.{unknown[0]}" if where else unknown[0],
+            f"unknown key (allowed: {', '.join(sorted(allowed))})",
+        )
     missing = sorted(required - set(table))
     if missing:
         raise _err(src, f"{where}.{missing[0]}" if where else missing[0], "missing key")
@@ -161,8 +170,9 @@ def _per_wire(src: str, field: str, value: Any, n: int) -> np.ndarray:
 def from_dict(data: dict[str, Any], source: str = "<memory>") -> Geometry:
     """Build a validated :class:`Geometry` from the parsed TOML structure."""
     src = source
-    _check_keys(src, "", data, _TOP_KEYS, {"name", "gravity", "platform", "actuators",
-                                            "home", "wires"})
+    _check_keys(
+        src, "", data, _TOP_KEYS, {"name", "gravity", "platform", "actuators", "home", "wires"}
+    )
     if not isinstance(data["name"], str):
         raise _err(src, "name", "must be a string")
     plat, act, home = data["platform"], data["actuators"], data["home"]
@@ -184,8 +194,9 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Geometry:
     inertia_rows = plat["inertia"]
     if not isinstance(inertia_rows, list) or len(inertia_rows) != 3:
         raise _err(src, "platform.inertia", "must be a 3 x 3 list of rows")
-    inertia = np.array([_vector(src, f"platform.inertia[{k}]", r, 3)
-                        for k, r in enumerate(inertia_rows)])
+    inertia = np.array(
+        [_vector(src, f"platform.inertia[{k}]", r, 3) for k, r in enumerate(inertia_rows)]
+    )
     return Geometry(
         name=data["name"],
         base=np.array(base),
@@ -198,10 +209,12 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Geometry:
         actuator_damping=_per_wire(src, "actuators.damping", act["damping"], n),
         tension_min=_per_wire(src, "actuators.tension_min", act["tension_min"], n),
         tension_max=_per_wire(src, "actuators.tension_max", act["tension_max"], n),
-        home=np.concatenate([
-            _vector(src, "home.position", home["position"], 3),
-            np.deg2rad(_vector(src, "home.attitude_deg", home["attitude_deg"], 3)),
-        ]),
+        home=np.concatenate(
+            [
+                _vector(src, "home.position", home["position"], 3),
+                np.deg2rad(_vector(src, "home.attitude_deg", home["attitude_deg"], 3)),
+            ]
+        ),
         source=src,
         wire_names=tuple(names),
         allow_repeated_wires=_flag(src, "allow_repeated_wires", data.get("allow_repeated_wires")),
@@ -224,15 +237,25 @@ def _validate(g: Geometry) -> None:
         raise _err(src, "wires", f"need an (n >= 7, 3) array of base joints, got {g.base.shape}")
     if g.attach.shape != g.base.shape:
         raise _err(src, "wires", "base and attach arrays differ in shape")
-    for name, arr in [("base", g.base), ("attach", g.attach), ("gravity", g.gravity),
-                      ("com", g.com), ("home", g.home), ("platform.inertia", g.inertia)]:
+    for name, arr in [
+        ("base", g.base),
+        ("attach", g.attach),
+        ("gravity", g.gravity),
+        ("com", g.com),
+        ("home", g.home),
+        ("platform.inertia", g.inertia),
+    ]:
         if not np.all(np.isfinite(arr)):
             raise _err(src, name, "contains non-finite numbers")
     for i in range(n if not g.allow_repeated_wires else 0):
         for j in range(i):
             if np.array_equal(g.base[i], g.base[j]) and np.array_equal(g.attach[i], g.attach[j]):
-                raise _err(src, f"wires[{i}]", f"repeats wire {j + 1} (same base and attach); "
-                           "set allow_repeated_wires = true to study such a rig anyway")
+                raise _err(
+                    src,
+                    f"wires[{i}]",
+                    f"repeats wire {j + 1} (same base and attach); "
+                    "set allow_repeated_wires = true to study such a rig anyway",
+                )
     if not (g.mass > 0 and math.isfinite(g.mass)):
         raise _err(src, "platform.mass", f"must be positive, got {g.mass}")
     inertia = g.inertia
@@ -242,10 +265,12 @@ def _validate(g: Geometry) -> None:
         raise _err(src, "platform.inertia", "must be symmetric")
     if np.linalg.eigvalsh(inertia).min() <= 0:
         raise _err(src, "platform.inertia", "must be positive definite")
-    for name, arr in [("actuators.inertia", g.actuator_inertia),
-                      ("actuators.damping", g.actuator_damping),
-                      ("actuators.tension_min", g.tension_min),
-                      ("actuators.tension_max", g.tension_max)]:
+    for name, arr in [
+        ("actuators.inertia", g.actuator_inertia),
+        ("actuators.damping", g.actuator_damping),
+        ("actuators.tension_min", g.tension_min),
+        ("actuators.tension_max", g.tension_max),
+    ]:
         if arr.shape != (n,):
             raise _err(src, name, f"needs one value per wire ({n}), got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
@@ -259,6 +284,8 @@ def _validate(g: Geometry) -> None:
     bad = np.nonzero(g.tension_min >= g.tension_max)[0]
     if bad.size:
         i = int(bad[0])
-        raise _err(src, "actuators.tension_max",
-                   f"wire {i + 1}: tension_min {g.tension_min[i]} >= tension_max "
-                   f"{g.tension_max[i]}")
+        raise _err(
+            src,
+            "actuators.tension_max",
+            f"wire {i + 1}: tension_min {g.tension_min[i]} >= tension_max {g.tension_max[i]}",
+        )

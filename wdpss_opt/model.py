@@ -4,7 +4,7 @@ Conventions (see ``docs/model.md`` for the derivation):
 
 * Pose ``X = (x, y, z, roll, pitch, yaw)``: reference point in the fixed frame (m), Z-Y-X Euler
   angles (rad), ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
-* Wire i: ``P_i = p + R a_i``, ``l_i = |B_i - P_i|``, ``u_i = (B_i - P_i) / l_i`` (towards the base).
+* Wire i: ``P_i = p + R a_i``, ``l_i = |B_i - P_i|``, ``u_i = (B_i - P_i) / l_i`` (to the base).
 * Structure matrix ``A`` (6 x n), column ``[u_i; (R a_i) x u_i]``: the wires put ``A t`` on the
   model (force, moment about the reference point, fixed frame).
 * Length Jacobian ``J = dl/dX = -A^T diag(I, E)``, with ``omega = E(att) att_dot``.
@@ -83,12 +83,16 @@ def _core(g: Geometry, p, R, v, omega, vdot, omegadot) -> _Core:
     I_ref_body = g.inertia + m * (float(g.com @ g.com) * np.eye(3) - np.outer(g.com, g.com))
     I_O = ca.mtimes([R, ca.DM(I_ref_body), R.T])
     F_in = m * (vdot + _skew_cross(omegadot, c) + _skew_cross(omega, _skew_cross(omega, c)))
-    M_in = (ca.mtimes(I_O, omegadot) + _skew_cross(omega, ca.mtimes(I_O, omega))
-            + m * _skew_cross(c, vdot))
+    M_in = (
+        ca.mtimes(I_O, omegadot)
+        + _skew_cross(omega, ca.mtimes(I_O, omega))
+        + m * _skew_cross(c, vdot)
+    )
     fg = m * ca.DM(g.gravity)
     w_grav = ca.vertcat(fg, _skew_cross(c, fg))
-    return _Core(P, lengths, U, A, ca.vertcat(*ldot), ca.vertcat(*lddot),
-                 ca.vertcat(F_in, M_in), w_grav)
+    return _Core(
+        P, lengths, U, A, ca.vertcat(*ldot), ca.vertcat(*lddot), ca.vertcat(F_in, M_in), w_grav
+    )
 
 
 def build_functions(g: Geometry) -> dict[str, ca.Function]:
@@ -116,8 +120,7 @@ def build_functions(g: Geometry) -> dict[str, ca.Function]:
     H = ca.jacobian(res_t, nud)
     b0 = ca.substitute(res_t, nud, ca.DM.zeros(6))
     nud_sol = ca.solve(H, -b0)
-    Xdd_sol = ca.vertcat(nud_sol[0:3],
-                         _euler_rates_from_omega(att, nud_sol[3:6] - E_dot_attd))
+    Xdd_sol = ca.vertcat(nud_sol[0:3], _euler_rates_from_omega(att, nud_sol[3:6] - E_dot_attd))
     t_sol = ca.substitute(t_t, nud, nud_sol)
 
     # Inverse dynamics: wrench the wires must exert, and the actuator inertia/damping forces.
@@ -144,22 +147,41 @@ def build_functions(g: Geometry) -> dict[str, ca.Function]:
         F("structure_matrix", [X], [core.A], ["X"], ["A"]),
         F("lengths_and_structure", [X], [core.lengths, core.A], ["X"], ["l", "A"]),
         F("length_jacobian", [X], [ca.jacobian(core.lengths, X)], ["X"], ["J"]),
+        F(
+            "lengths_and_jacobian",
+            [X],
+            [core.lengths, ca.jacobian(core.lengths, X)],
+            ["X"],
+            ["l", "J"],
+        ),
         F("length_jacobian_closed", [X], [-ca.mtimes(core.A.T, E_full)], ["X"], ["J"]),
         F("gravity_wrench", [X], [core.w_grav], ["X"], ["w_grav"]),
-        F("wire_rates", [X, Xd, Xdd], [core.ldot, core.lddot], ["X", "Xd", "Xdd"],
-          ["ldot", "lddot"]),
-        F("residual", [X, Xd, Xdd, tau, w_ext], [resid],
-          ["X", "Xd", "Xdd", "tau", "w_ext"], ["r"]),
+        F(
+            "wire_rates",
+            [X, Xd, Xdd],
+            [core.ldot, core.lddot],
+            ["X", "Xd", "Xdd"],
+            ["ldot", "lddot"],
+        ),
+        F("residual", [X, Xd, Xdd, tau, w_ext], [resid], ["X", "Xd", "Xdd", "tau", "w_ext"], ["r"]),
         F("tensions_implicit", [X, Xd, Xdd, tau], [t_impl], ["X", "Xd", "Xdd", "tau"], ["t"]),
-        F("forward_dynamics", [X, Xd, tau, w_ext], [Xdd_sol], ["X", "Xd", "tau", "w_ext"],
-          ["Xdd"]),
+        F("forward_dynamics", [X, Xd, tau, w_ext], [Xdd_sol], ["X", "Xd", "tau", "w_ext"], ["Xdd"]),
         F("tensions", [X, Xd, tau, w_ext], [t_sol], ["X", "Xd", "tau", "w_ext"], ["t"]),
-        F("inverse_dynamics", [X, Xd, Xdd, w_ext], [w_wires, f_act],
-          ["X", "Xd", "Xdd", "w_ext"], ["w_wires", "f_act"]),
-        F("forward_dynamics_twist", [p_s, R9, v_s, om_s, tau, w_ext], [nud_r, t_r_sol],
-          ["p", "R", "v", "omega", "tau", "w_ext"], ["nud", "t"]),
-        F("lengths_and_structure_R", [p_s, R9], [core_r.lengths, core_r.A], ["p", "R"],
-          ["l", "A"]),
+        F(
+            "inverse_dynamics",
+            [X, Xd, Xdd, w_ext],
+            [w_wires, f_act],
+            ["X", "Xd", "Xdd", "w_ext"],
+            ["w_wires", "f_act"],
+        ),
+        F(
+            "forward_dynamics_twist",
+            [p_s, R9, v_s, om_s, tau, w_ext],
+            [nud_r, t_r_sol],
+            ["p", "R", "v", "omega", "tau", "w_ext"],
+            ["nud", "t"],
+        ),
+        F("lengths_and_structure_R", [p_s, R9], [core_r.lengths, core_r.A], ["p", "R"], ["l", "A"]),
     ]
     return {f.name(): f for f in fns}
 
@@ -226,8 +248,10 @@ class Robot:
         """
         f = self.functions[name]
         widths = [f.size1_in(i) for i in range(f.n_in())]
-        batches = [_as_batch(f"{name}: {f.name_in(i)}", a, w)
-                   for i, (a, w) in enumerate(zip(args, widths, strict=True))]
+        batches = [
+            _as_batch(f"{name}: {f.name_in(i)}", a, w)
+            for i, (a, w) in enumerate(zip(args, widths, strict=True))
+        ]
         sizes = {b.shape[0] for b, is_b in batches if is_b}
         if len(sizes) > 1:
             raise InputError(f"{name}: batched inputs have different lengths {sorted(sizes)}")
@@ -254,7 +278,7 @@ class Robot:
             if cols == 1:
                 out.append(arr.T.copy())
             else:
-                out.append(arr.reshape(rows, N, cols, order="F").transpose(1, 0, 2).copy())
+                out.append(arr.reshape(rows, N, cols).transpose(1, 0, 2).copy())
         return tuple(out)
 
     # ------------------------------------------------------------------ kinematics

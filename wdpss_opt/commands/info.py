@@ -24,17 +24,25 @@ def run(args: argparse.Namespace) -> int:
     sv = np.linalg.svd(A, compute_uv=False)
     print(f"{g.name}  ({g.source})")
     print(f"  wires: {g.n_wires}, mass {g.mass:g} kg, com {g.com.tolist()} m (body)")
-    print(f"  home: position {X[:3].tolist()} m, attitude {np.rad2deg(X[3:]).round(3).tolist()} deg")
+    print(
+        f"  home: position {X[:3].tolist()} m, attitude {np.rad2deg(X[3:]).round(3).tolist()} deg"
+    )
     print(f"  tension limits: {g.tension_min.min():g} .. {g.tension_max.max():g} N")
-    print(f"  structure matrix at home: rank {int(np.sum(sv > 1e-9 * sv[0]))}, "
-          f"condition number {sv[0] / sv[-1]:.3g}")
+    print(
+        f"  structure matrix at home: rank {int(np.sum(sv > 1e-9 * sv[0]))}, "
+        f"condition number {sv[0] / sv[-1]:.3g}"
+    )
     print("  wire  name                      base (m)              attach (m)          length (m)")
     for i in range(g.n_wires):
-        print(f"  {i + 1:>4}  {g.wire_names[i]:<24}  {_fmt(g.base[i])}  {_fmt(g.attach[i])}"
-              f"  {lengths[i]:.6f}")
+        print(
+            f"  {i + 1:>4}  {g.wire_names[i]:<24}  {_fmt(g.base[i])}  {_fmt(g.attach[i])}"
+            f"  {lengths[i]:.6f}"
+        )
     n_instr = {k: f.n_instructions() for k, f in robot.functions.items()}
-    print("  model functions (CasADi instructions): "
-          + ", ".join(f"{k} {v}" for k, v in n_instr.items()))
+    print(
+        "  model functions (CasADi instructions): "
+        + ", ".join(f"{k} {v}" for k, v in n_instr.items())
+    )
     return 0
 
 
