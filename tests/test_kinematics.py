@@ -1,0 +1,132 @@
+"""Forward kinematics: FK(IK(X)) = X, every branch reproduces the lengths, noisy and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import LITERAL
+
+from wdpss_opt import InputError, KinematicsError, Robot
+from wdpss_opt.errors import TopologyError
+
+RNG = np.random.default_rng(7)
+
+
+def _poses(robot, n):
+    return robot.home + np.hstack(
+        [RNG.uniform(-0.1, 0.1, (n, 3)), np.deg2rad(RNG.uniform(-30, 30, (n, 3)))]
+    )
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def test_closed_form_roundtrip_1000_poses(robot):
+    poses = _poses(robot, 1000)
+    L = robot.lengths(poses)
+    err = max(
+        np.abs(robot.fk(lens, near=X, method="closed").X - X).max()
+        for X, lens in zip(poses, L, strict=True)
+    )
+    assert err <= 1e-9, err
+
+
+def test_numeric_roundtrip_1000_poses(robot):
+    poses = _poses(robot, 1000)
+    L = robot.lengths(poses)
+    errs = []
+    for X, lens in zip(poses, L, strict=True):
+        res = robot.fk(lens, method="numeric")  # from the home pose, not from the answer
+        assert res.converged
+        errs.append(np.abs(np.r_[res.X[:3] - X[:3], _wrap(res.X[3:] - X[3:])]).max())
+    assert max(errs) <= 1e-8, max(errs)
+
+
+def test_every_branch_reproduces_lengths_and_the_paper_count(robot):
+    X = robot.home + np.r_[0.03, -0.02, 0.05, 0.1, 0.4, -0.2]
+    L = robot.lengths(X)
+    branches = robot.fk_all(L)
+    exact = [b for b in branches if b.residual < 1e-10]
+    # nose and tail each up to a mirror image (paper: 4 solutions, of which the two that put
+    # both joints on one point or at the wrong distance fail), times two roll branches
+    assert len(exact) == 4
+    for b in exact:
+        np.testing.assert_allclose(robot.lengths(b.X), L, atol=1e-10)
+    assert any(np.abs(b.X - X).max() < 1e-10 for b in exact)
+    # the branches are physically distinct poses
+    P = [robot.joints(b.X) for b in exact]
+    assert min(np.abs(P[i] - P[j]).max() for i in range(4) for j in range(i)) > 0.1
+
+
+def test_nearest_branch_follows_the_hint(robot):
+    X = robot.home + np.r_[0.0, 0.0, 0.0, 0.0, 0.3, 0.0]
+    L = robot.lengths(X)
+    for b in robot.fk_all(L):
+        if b.residual < 1e-10:
+            got = robot.fk(L, near=b.X + 1e-3, method="closed")
+            np.testing.assert_allclose(got.X, b.X, atol=1e-9)
+
+
+def test_noisy_lengths_error_bounded_by_conditioning(robot):
+    sigma = 1e-4  # 0.1 mm
+    worst_ratio, errs = 0.0, []
+    for X in _poses(robot, 200):
+        L = robot.lengths(X)
+        noise = RNG.normal(scale=sigma, size=8)
+        res = robot.fk(L + noise, near=robot.home)
+        dX = np.r_[res.X[:3] - X[:3], _wrap(res.X[3:] - X[3:])]
+        J = robot.length_jacobian(X)
+        bound = np.linalg.norm(noise) / np.linalg.svd(J, compute_uv=False)[-1]
+        worst_ratio = max(worst_ratio, np.linalg.norm(dX) / bound)
+        errs.append(np.abs(dX))
+        # the least-squares pose fits the noisy lengths at least as well as the true one
+        assert res.residual_rms <= np.sqrt(np.mean(noise**2)) + 1e-12
+    assert worst_ratio <= 1.05
+    errs = np.array(errs)
+    print(
+        f"0.1 mm noise: max position error {errs[:, :3].max() * 1e3:.3f} mm, "
+        f"max angle error {np.rad2deg(errs[:, 3:].max()):.4f} deg"
+    )
+    assert errs[:, :3].max() < 1e-3 and np.rad2deg(errs[:, 3:].max()) < 0.2
+
+
+def test_impossible_lengths_raise(robot):
+    L = robot.lengths(robot.home)
+    with pytest.raises(KinematicsError, match="non-finite"):
+        robot.fk(np.r_[L[:7], np.nan])
+    with pytest.raises(KinematicsError, match="positive"):
+        robot.fk(np.r_[L[:7], -1.0])
+    bad = L.copy()
+    bad[4] += 0.2  # one wing wire 20 cm too long: no rigid pose fits
+    with pytest.raises(KinematicsError, match="inconsistent"):
+        robot.fk(bad, method="numeric")
+    with pytest.raises(KinematicsError):
+        robot.fk(bad)
+    with pytest.raises(KinematicsError, match="do not meet"):
+        robot.fk_all(np.r_[0.1, L[1], 0.1, L[3:6], 0.1, L[7]])
+    with pytest.raises(InputError, match="shape"):
+        robot.fk(L[:6])
+    with pytest.raises(InputError, match="method"):
+        robot.fk(L, method="magic")
+
+
+def test_topology_required_for_closed_form(robot):
+    g = robot.geometry
+    import dataclasses
+
+    attach = g.attach.copy()
+    attach[2] += [0.01, 0.0, 0.0]  # wire 3 no longer shares the nose joint
+    other = Robot(dataclasses.replace(g, attach=attach))
+    X = other.home + np.r_[0.01, 0, 0, 0, 0.1, 0]
+    with pytest.raises(TopologyError):
+        other.fk_all(other.lengths(X))
+    res = other.fk(other.lengths(X))  # auto falls back to the numeric solver
+    assert res.method == "numeric" and np.abs(res.X - X).max() < 1e-8
+
+
+def test_literal_geometry_fk_still_works():
+    lit = Robot.from_file(LITERAL)
+    X = lit.home + np.r_[0, 0, 0, 0.0, 0.2, 0.1]
+    res = lit.fk(lit.lengths(X), near=X, method="closed")
+    np.testing.assert_allclose(res.X, X, atol=1e-9)
