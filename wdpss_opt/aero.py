@@ -1,0 +1,599 @@
+"""Quasi-steady aerodynamic loads on the wind-tunnel model (``docs/aero.md``).
+
+The model maps a pose ``X = (x, y, z, roll, pitch, yaw)`` and a wind speed ``V`` (m/s, the wind
+blows along +x of the fixed frame) to the aerodynamic wrench on the model: force, then moment
+about the model's reference point (the pose's position), fixed frame, N and N m.
+
+Axes (see ``docs/aero.md`` for the derivation and the signs):
+
+* rig body frame ``b``: ``x_b`` from the nose to the tail, ``z_b`` up at the home pose;
+* aircraft axes ``ac`` (x forward, y starboard, z down): ``v_ac = T @ v_b`` with
+  ``T = diag(-1, 1, -1)``;
+* angle of attack and sideslip from the aircraft's velocity relative to the air,
+  ``v_ac = T R^T (-V, 0, 0)``: ``alpha = atan2(w, u)``, ``beta = asin(v / V)``. At roll = 0,
+  ``alpha = pitch`` and ``beta = yaw``.
+
+Coefficients come from a TOML data file (default: the shipped F-15 table
+``wdpss_opt/data/f15_aero.toml``): CL, CD, Cm against alpha, and the lateral CY, Cl, Cn at one
+sideslip angle used as secant slopes. Beyond the table a Viterna-Corrigan post-stall extension
+carries the normal-force level on to +/-90 degrees; the whole alpha circle is then represented by
+one cubic B-spline (``casadi.interpolant('bspline')``), so the wrench is twice differentiable for
+NLP solvers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .errors import AeroDataError, InputError
+from .rotations import rot_zyx_np, rot_zyx_sym
+
+__all__ = ["AeroModel", "default_data_file", "plot_coefficients"]
+
+#: Rig body axes -> aircraft axes (a proper rotation: 180 degrees about y).
+BODY_TO_AIRCRAFT = np.diag([-1.0, 1.0, -1.0])
+
+_BETA_LAWS = ("linear", "sine")
+_EXTRAPOLATIONS = ("viterna-corrigan",)
+_COEFFS = ("CL", "CD", "Cm", "CY", "Cl", "Cn")
+# Spacing (deg) of the post-stall samples and of the final B-spline grid.
+_EXTRAP_STEP_DEG = 5.0
+_GRID_STEP_DEG = 1.0
+_MIN_KNOT_GAP_DEG = 0.25
+
+_TEXT = {"source", "notes"}
+_SCHEMA: dict[str, tuple[set[str], set[str]]] = {
+    # section: (required keys, optional keys)
+    "": ({"name", "reference", "air", "longitudinal", "lateral", "extrapolation"}, _TEXT),
+    "reference": (
+        {"scale", "area_full_m2", "span_full_m", "chord_full_m", "moment_reference_m"},
+        _TEXT,
+    ),
+    "air": ({"density_kg_m3"}, _TEXT),
+    "longitudinal": ({"alpha_deg", "CL", "CD", "Cm"}, _TEXT),
+    "lateral": ({"beta_deg", "beta_law", "alpha_deg", "CY", "Cl", "Cn"}, _TEXT),
+    "extrapolation": ({"method", "cd_max_positive", "cd_max_negative"}, _TEXT),
+}
+
+
+def default_data_file() -> Path:
+    """Path of the shipped F-15 coefficient file."""
+    return Path(str(resources.files("wdpss_opt").joinpath("data", "f15_aero.toml")))
+
+
+def _frozen(a: Any) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AeroModel:
+    """Quasi-steady aerodynamic model of the scale model (immutable; SI units inside).
+
+    Attributes:
+        name: free text.
+        area: reference area S of the model, m^2.
+        span: reference span b (rolling and yawing moments), m.
+        chord: mean aerodynamic chord c (pitching moment), m.
+        moment_reference: (3,) point about which Cl, Cm, Cn are given, rig body frame, m.
+        air_density: rho, kg/m^3; dynamic pressure ``q = rho V^2 / 2``.
+        alpha_deg, CL, CD, Cm: longitudinal table (alpha in degrees, strictly increasing,
+            strictly inside (-90, 90)).
+        lateral_alpha_deg, CY, Cl, Cn: lateral table at the sideslip ``lateral_beta_deg``.
+        lateral_beta_deg: sideslip of the lateral table, degrees (the secant-slope divisor).
+        beta_law: ``"linear"`` (C = C_table * beta / beta_table) or ``"sine"``
+            (C = C_table * sin(beta) / sin(beta_table)).
+        cd_max_positive, cd_max_negative: Viterna-Corrigan CD_max at alpha = +90 and -90 deg
+            (equal to the magnitude of the normal-force coefficient there).
+        extrapolation: name of the post-stall method (``"viterna-corrigan"``).
+        scale: model scale 1:scale (information; area, span and chord are the model's values).
+        source: the file it came from (``"<memory>"`` if built in code).
+    """
+
+    name: str
+    area: float
+    span: float
+    chord: float
+    moment_reference: np.ndarray
+    air_density: float
+    alpha_deg: np.ndarray = dataclasses.field(repr=False)
+    CL: np.ndarray = dataclasses.field(repr=False)
+    CD: np.ndarray = dataclasses.field(repr=False)
+    Cm: np.ndarray = dataclasses.field(repr=False)
+    lateral_alpha_deg: np.ndarray = dataclasses.field(repr=False)
+    CY: np.ndarray = dataclasses.field(repr=False)
+    Cl: np.ndarray = dataclasses.field(repr=False)
+    Cn: np.ndarray = dataclasses.field(repr=False)
+    lateral_beta_deg: float = 9.0
+    beta_law: str = "linear"
+    cd_max_positive: float = 2.2
+    cd_max_negative: float = 2.2
+    extrapolation: str = "viterna-corrigan"
+    scale: float = 1.0
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (list, tuple, np.ndarray)):
+                object.__setattr__(self, f.name, _frozen(v))
+        _validate(self)
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def from_file(cls, path: str | Path | None = None) -> AeroModel:
+        """Read and validate a TOML coefficient file (``None``: the shipped F-15 table)."""
+        path = default_data_file() if path is None else Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise AeroDataError(path, "<file>", f"cannot be read ({exc.strerror})") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise AeroDataError(path, "<file>", f"is not valid TOML ({exc})") from None
+        return _from_dict(data, str(path))
+
+    # ------------------------------------------------------------------ derived quantities
+
+    def dynamic_pressure(self, V: Any) -> Any:
+        """``q = rho V^2 / 2`` in Pa (numpy or CasADi)."""
+        return 0.5 * self.air_density * V * V
+
+    @cached_property
+    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """B-spline grid (rad, on [-pi, pi]) and the six coefficient columns on it.
+
+        Columns: CL, CD, Cm and the lateral slopes dCY, dCl, dCn (per unit of the beta law).
+        """
+        return _build_grid(self)
+
+    @cached_property
+    def _interpolant(self) -> ca.Function:
+        grid, values = self._grid
+        return ca.interpolant("aero_coefficient_table", "bspline", [grid], values.ravel())
+
+    @cached_property
+    def _coefficient_function(self) -> ca.Function:
+        alpha = ca.SX.sym("alpha")
+        beta = ca.SX.sym("beta")
+        return ca.Function(
+            "aero_coefficients",
+            [alpha, beta],
+            [self._coefficients_sym(alpha, beta)],
+            ["alpha", "beta"],
+            ["c"],
+        )
+
+    def _beta_factor(self, beta: Any) -> Any:
+        # the grid holds C_table / beta_table ("linear") or C_table / sin(beta_table) ("sine")
+        return beta if self.beta_law == "linear" else ca.sin(beta)
+
+    def _coefficients_sym(self, alpha: Any, beta: Any) -> ca.SX:
+        """(CL, CD, Cm, CY, Cl, Cn) as a CasADi 6-vector."""
+        # atan2 keeps alpha in [-pi, pi]; the clamp only guards user calls (the interpolant
+        # returns 0 outside its grid).
+        a = ca.fmin(ca.fmax(alpha, -math.pi), math.pi)
+        t = self._interpolant(a)
+        g = self._beta_factor(beta)
+        return ca.vertcat(t[0], t[1], t[2], t[3] * g, t[4] * g, t[5] * g)
+
+    @staticmethod
+    def _angles_sym(att: Any) -> tuple[Any, Any, Any]:
+        R = rot_zyx_sym(att)
+        # direction of the aircraft's velocity relative to the air, aircraft axes:
+        # T R^T (-1, 0, 0) = (R00, -R01, R02)
+        u, v, w = R[0, 0], -R[0, 1], R[0, 2]
+        alpha = ca.atan2(w, u)
+        beta = ca.atan2(v, ca.sqrt(u * u + w * w))
+        return alpha, beta, R
+
+    @cached_property
+    def _wrench_function(self) -> ca.Function:
+        X = ca.SX.sym("X", 6)
+        V = ca.SX.sym("V")
+        alpha, beta, R = self._angles_sym(X[3:6])
+        c = self._coefficients_sym(alpha, beta)
+        CL, CD, Cm, CY, Cl, Cn = (c[i] for i in range(6))
+        qS = self.dynamic_pressure(V) * self.area
+        ca_, sa = ca.cos(alpha), ca.sin(alpha)
+        cb, sb = ca.cos(beta), ca.sin(beta)
+        # wind axes (x along the aircraft's air-relative velocity, z_w in the plane of
+        # symmetry, "down"): force (-D, Y, -L); C_bw maps wind -> aircraft axes.
+        C_bw = ca.vertcat(
+            ca.horzcat(ca_ * cb, -ca_ * sb, -sa),
+            ca.horzcat(sb, cb, 0),
+            ca.horzcat(sa * cb, -sa * sb, ca_),
+        )
+        F_ac = qS * (C_bw @ ca.vertcat(-CD, CY, -CL))
+        M_ac = qS * ca.vertcat(self.span * Cl, self.chord * Cm, self.span * Cn)
+        T = ca.DM(BODY_TO_AIRCRAFT)  # its own inverse
+        F = R @ (T @ F_ac)
+        r = R @ ca.DM(self.moment_reference)
+        M = R @ (T @ M_ac) + ca.cross(r, F)
+        return ca.Function("aero_wrench", [X, V], [ca.vertcat(F, M)], ["X", "V"], ["w"])
+
+    # ------------------------------------------------------------------ public API
+
+    def casadi_function(self) -> ca.Function:
+        """``aero_wrench(X[6], V) -> w[6]``: force then moment about the pose's position, fixed
+        frame, N and N m. Built once per model (an SX function holding a B-spline call node):
+        callable with SX, MX or numbers, differentiable twice, and ``.map(N)``-able."""
+        return self._wrench_function
+
+    def wrench(self, X: Any, V: Any) -> np.ndarray:
+        """Aerodynamic wrench for one pose (6,) -> (6,) or many (N, 6) -> (N, 6).
+
+        ``V`` (m/s, >= 0) is a scalar or one value per pose.
+        """
+        Xa = _as_poses(X)
+        single = Xa.ndim == 1
+        Xa = np.atleast_2d(Xa)
+        n = Xa.shape[0]
+        Va = np.asarray(V, dtype=float)
+        if Va.ndim > 1 or (Va.ndim == 1 and Va.shape[0] not in (1, n)):
+            raise InputError(f"V must be a scalar or have one value per pose ({n}), got {Va.shape}")
+        if not np.all(np.isfinite(Va)) or np.any(Va < 0):
+            raise InputError("V (wind speed, m/s) must be finite and non-negative")
+        if n == 0:
+            return np.zeros((0, 6))
+        Va = np.broadcast_to(Va.reshape(-1), (n,))
+        f = self._wrench_function if n == 1 else self._wrench_function.map(n)
+        w = np.array(f(Xa.T, Va.reshape(1, n))).T
+        return w[0] if single else w
+
+    def coefficients(self, alpha: Any, beta: Any = 0.0) -> dict[str, np.ndarray]:
+        """Coefficients CL, CD, Cm, CY, Cl, Cn at ``alpha``, ``beta`` (radians, broadcast).
+
+        Moments are about the moment reference point, aircraft axes (Cl roll, Cm pitch nose-up
+        positive, Cn yaw); CY is the wind-axes side force.
+        """
+        a, b = np.broadcast_arrays(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float))
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise InputError("alpha and beta must be finite")
+        flat_a, flat_b = a.reshape(-1), b.reshape(-1)
+        n = flat_a.shape[0]
+        if n == 0:
+            return {k: np.zeros(a.shape) for k in _COEFFS}
+        f = self._coefficient_function if n == 1 else self._coefficient_function.map(n)
+        c = np.array(f(flat_a.reshape(1, n), flat_b.reshape(1, n))).reshape(6, n)
+        return {k: c[i].reshape(a.shape) for i, k in enumerate(_COEFFS)}
+
+    def angles(self, X: Any) -> tuple[Any, Any]:
+        """Angle of attack and sideslip (radians) of one pose (6,) or many (N, 6)."""
+        Xa = _as_poses(X)
+        R = rot_zyx_np(Xa[..., 3:6])
+        u, v, w = R[..., 0, 0], -R[..., 0, 1], R[..., 0, 2]
+        alpha = np.arctan2(w, u)
+        beta = np.arctan2(v, np.hypot(u, w))
+        if Xa.ndim == 1:
+            return float(alpha), float(beta)
+        return alpha, beta
+
+
+# ---------------------------------------------------------------------- extrapolation
+
+
+def viterna_corrigan(
+    alpha: np.ndarray, alpha0: float, cl0: float, cd0: float, cd_max: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Viterna-Corrigan CL, CD at ``alpha`` (rad) matched to (cl0, cd0) at ``alpha0`` (rad).
+
+    ``CL = CD_max/2 sin 2a + A2 cos^2 a / sin a``, ``CD = CD_max sin^2 a + B2 cos a``; valid on
+    the side of ``alpha0`` away from 0 (``sin a`` has the sign of ``alpha0``).
+    """
+    s0, c0 = math.sin(alpha0), math.cos(alpha0)
+    a2 = (cl0 - cd_max * s0 * c0) * s0 / c0**2
+    b2 = (cd0 - cd_max * s0**2) / c0
+    s, c = np.sin(alpha), np.cos(alpha)
+    return 0.5 * cd_max * np.sin(2 * alpha) + a2 * c**2 / s, cd_max * s**2 + b2 * c
+
+
+def _normal(alpha: np.ndarray, cl: np.ndarray, cd: np.ndarray) -> np.ndarray:
+    return cl * np.cos(alpha) + cd * np.sin(alpha)
+
+
+def _extension(
+    model: AeroModel, side: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Post-stall samples (deg, CL, CD, Cm) beyond the table end on ``side`` (+1 or -1), up to
+    and including +/-90 deg. Cm keeps the table end's centre of pressure: Cm ~ CN."""
+    i = -1 if side > 0 else 0
+    a0 = float(model.alpha_deg[i])
+    cd_max = model.cd_max_positive if side > 0 else model.cd_max_negative
+    n = max(2, math.ceil(abs(90.0 * side - a0) / _EXTRAP_STEP_DEG) + 1)
+    deg = np.linspace(a0, 90.0 * side, n)[1:]
+    rad, r0 = np.radians(deg), math.radians(a0)
+    cl, cd = viterna_corrigan(rad, r0, float(model.CL[i]), float(model.CD[i]), cd_max)
+    cn0 = float(_normal(np.array(r0), model.CL[i], model.CD[i]))
+    cm = float(model.Cm[i]) * _normal(rad, cl, cd) / cn0
+    return deg, cl, cd, cm
+
+
+def _hold_ends(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Extend a lateral column to [-90, 90] by holding its end values (samples every 5 deg)."""
+    lo = np.arange(-90.0, x[0] - _MIN_KNOT_GAP_DEG, _EXTRAP_STEP_DEG)
+    hi = np.arange(90.0, x[-1] + _MIN_KNOT_GAP_DEG, -_EXTRAP_STEP_DEG)[::-1]
+    xs = np.concatenate([lo, x, hi])
+    ys = np.concatenate([np.full(lo.shape, y[0]), y, np.full(hi.shape, y[-1])])
+    return xs, ys
+
+
+def _mirror(deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Map angles of [-180, 180] onto [-90, 90]: (mapped angle, True where mirrored)."""
+    m = np.where(deg > 90.0, 180.0 - deg, np.where(deg < -90.0, -180.0 - deg, deg))
+    return m, np.abs(deg) > 90.0
+
+
+def _build_grid(model: AeroModel) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.interpolate import PchipInterpolator
+
+    # 1. longitudinal knots on [-90, 90]: table + Viterna-Corrigan samples beyond each end
+    lo, hi = _extension(model, -1), _extension(model, +1)
+    k_deg = np.concatenate([lo[0][::-1], model.alpha_deg, hi[0]])
+    long_cols = [
+        np.concatenate([lo[j][::-1], tab, hi[j]])
+        for j, tab in ((1, model.CL), (2, model.CD), (3, model.Cm))
+    ]
+    # 2. lateral knots: table held constant beyond its ends, as secant slopes
+    b_tab = math.radians(model.lateral_beta_deg)
+    div = b_tab if model.beta_law == "linear" else math.sin(b_tab)
+    lat = [_hold_ends(model.lateral_alpha_deg, col / div) for col in (model.CY, model.Cl, model.Cn)]
+    pchips = [PchipInterpolator(k_deg, col) for col in long_cols]
+    pchips += [PchipInterpolator(x, y) for x, y in lat]
+    # 3. B-spline grid over the whole circle: every knot (and its mirror image) plus a regular
+    #    1-degree grid away from the knots
+    knots = np.concatenate([k_deg] + [x for x, _ in lat])
+    knots = np.concatenate([knots, 180.0 - knots[knots > 0], -180.0 - knots[knots < 0]])
+    knots = np.unique(np.concatenate([knots, [-180.0, 180.0]]))
+    regular = np.arange(-180.0, 180.0 + 0.5 * _GRID_STEP_DEG, _GRID_STEP_DEG)
+    gap = np.min(np.abs(regular[:, None] - knots[None, :]), axis=1)
+    grid = np.unique(np.concatenate([knots, regular[gap > _MIN_KNOT_GAP_DEG]]))
+    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
+    # 4. values; beyond +/-90 deg (the tail facing the wind: no rig pose reaches it) the
+    #    flat-plate mirror CL(180 - a) = -CL(a), the others even, keeps the spline continuous
+    #    across +/-90 and +/-180 degrees.
+    base, mirrored = _mirror(grid)
+    values = np.stack([p(base) for p in pchips], axis=1)
+    values[mirrored, 0] *= -1.0
+    return np.radians(grid), values
+
+
+# ---------------------------------------------------------------------- validation / parsing
+
+
+def _as_poses(X: Any) -> np.ndarray:
+    Xa = np.asarray(X, dtype=float)
+    if Xa.ndim not in (1, 2) or Xa.shape[-1] != 6:
+        raise InputError(f"pose must have shape (6,) or (N, 6), got {Xa.shape}")
+    if not np.all(np.isfinite(Xa)):
+        raise InputError("pose contains NaN or inf")
+    return Xa
+
+
+_FIELD_NAMES = {
+    "area": "reference.area_full_m2",
+    "span": "reference.span_full_m",
+    "chord": "reference.chord_full_m",
+    "scale": "reference.scale",
+    "moment_reference": "reference.moment_reference_m",
+    "air_density": "air.density_kg_m3",
+    "alpha_deg": "longitudinal.alpha_deg",
+    "CL": "longitudinal.CL",
+    "CD": "longitudinal.CD",
+    "Cm": "longitudinal.Cm",
+    "lateral_alpha_deg": "lateral.alpha_deg",
+    "CY": "lateral.CY",
+    "Cl": "lateral.Cl",
+    "Cn": "lateral.Cn",
+    "lateral_beta_deg": "lateral.beta_deg",
+    "beta_law": "lateral.beta_law",
+    "cd_max_positive": "extrapolation.cd_max_positive",
+    "cd_max_negative": "extrapolation.cd_max_negative",
+    "extrapolation": "extrapolation.method",
+}
+
+
+def _validate(m: AeroModel) -> None:
+    src = m.source
+
+    def err(attr: str, reason: str) -> AeroDataError:
+        return AeroDataError(src, _FIELD_NAMES.get(attr, attr), reason)
+
+    for attr in ("area", "span", "chord", "scale", "air_density"):
+        v = getattr(m, attr)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise err(attr, f"must be a finite number, got {v!r}")
+        if v <= 0:
+            raise err(attr, f"must be positive, got {v!r}")
+    for attr in ("cd_max_positive", "cd_max_negative", "lateral_beta_deg"):
+        v = getattr(m, attr)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise err(attr, f"must be a finite number, got {v!r}")
+    for attr in ("cd_max_positive", "cd_max_negative"):
+        if getattr(m, attr) <= 0:
+            raise err(attr, f"must be positive, got {getattr(m, attr)!r}")
+    if not 0.0 < abs(m.lateral_beta_deg) < 90.0:
+        raise err("lateral_beta_deg", "must be non-zero and between -90 and 90 degrees")
+    if m.beta_law not in _BETA_LAWS:
+        raise err("beta_law", f"unknown law {m.beta_law!r}; valid: {', '.join(_BETA_LAWS)}")
+    if m.extrapolation not in _EXTRAPOLATIONS:
+        raise err(
+            "extrapolation",
+            f"unknown method {m.extrapolation!r}; valid: {', '.join(_EXTRAPOLATIONS)}",
+        )
+    if m.moment_reference.shape != (3,) or not np.all(np.isfinite(m.moment_reference)):
+        raise err("moment_reference", "must be 3 finite numbers (body frame, m)")
+    for grid_attr, cols in (("alpha_deg", ("CL", "CD", "Cm")), ("lateral_alpha_deg", _COEFFS[3:])):
+        grid = getattr(m, grid_attr)
+        for attr in (grid_attr, *cols):
+            a = getattr(m, attr)
+            if a.ndim != 1:
+                raise err(attr, "must be a list of numbers")
+            if not np.all(np.isfinite(a)):
+                raise err(attr, "contains a non-finite number (nan or inf)")
+        if grid.shape[0] < 2:
+            raise err(grid_attr, "needs at least 2 angles")
+        for attr in cols:
+            if getattr(m, attr).shape != grid.shape:
+                raise err(
+                    attr,
+                    f"has {getattr(m, attr).shape[0]} values but "
+                    f"{_FIELD_NAMES[grid_attr]} has {grid.shape[0]} (columns of unequal length)",
+                )
+        if np.any(np.diff(grid) <= 0):
+            k = int(np.argmax(np.diff(grid) <= 0))
+            raise err(
+                grid_attr,
+                f"must be strictly increasing (non-monotonic at {grid[k]:g}, {grid[k + 1]:g})",
+            )
+        if grid[0] <= -90.0 or grid[-1] >= 90.0:
+            raise err(grid_attr, "angles must lie strictly between -90 and 90 degrees")
+    if not (m.alpha_deg[0] < 0.0 < m.alpha_deg[-1]):
+        raise err("alpha_deg", "must span alpha = 0 (the extrapolation starts at both ends)")
+    for i, side in ((0, "first"), (-1, "last")):
+        cn = float(_normal(np.radians(m.alpha_deg[i]), m.CL[i], m.CD[i]))
+        if abs(cn) < 0.05:
+            raise err(
+                "alpha_deg",
+                f"normal-force coefficient at the {side} angle is {cn:.3g}: the post-stall Cm "
+                "keeps its centre of pressure and needs |CN| >= 0.05 there (extend the table)",
+            )
+
+
+def _check_section(src: str, where: str, table: Any) -> None:
+    required, optional = _SCHEMA[where]
+    label = where or "<top level>"
+    if not isinstance(table, dict):
+        raise AeroDataError(src, label, "must be a table")
+    for key in table:
+        if key not in required | optional:
+            valid = ", ".join(sorted(required | optional))
+            name = f"{where}.{key}" if where else key
+            raise AeroDataError(src, name, f"unknown key (valid keys: {valid})")
+    for key in sorted(required):
+        if key not in table:
+            raise AeroDataError(src, f"{where}.{key}" if where else key, "missing key")
+    for key in _TEXT & table.keys():
+        if not isinstance(table[key], str):
+            raise AeroDataError(src, f"{where}.{key}" if where else key, "must be a string")
+
+
+def _number(src: str, field: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise AeroDataError(src, field, f"must be a number, got {v!r}")
+    if not math.isfinite(v):
+        raise AeroDataError(src, field, f"must be finite, got {v!r}")
+    return float(v)
+
+
+def _numbers(src: str, field: str, v: Any, n: int | None = None) -> np.ndarray:
+    if not isinstance(v, list):
+        raise AeroDataError(src, field, f"must be a list of numbers, got {v!r}")
+    out = np.array([_number(src, f"{field}[{i}]", x) for i, x in enumerate(v)], dtype=float)
+    if n is not None and out.shape[0] != n:
+        raise AeroDataError(src, field, f"must have {n} values, got {out.shape[0]}")
+    return out
+
+
+def _string(src: str, field: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise AeroDataError(src, field, f"must be a string, got {v!r}")
+    return v
+
+
+def _from_dict(data: dict[str, Any], src: str) -> AeroModel:
+    _check_section(src, "", data)
+    for sec in ("reference", "air", "longitudinal", "lateral", "extrapolation"):
+        _check_section(src, sec, data[sec])
+    ref, air = data["reference"], data["air"]
+    lon, lat, ext = data["longitudinal"], data["lateral"], data["extrapolation"]
+    scale = _number(src, "reference.scale", ref["scale"])
+    if scale <= 0:
+        raise AeroDataError(src, "reference.scale", f"must be positive, got {scale:g}")
+    full = {}
+    for key in ("area_full_m2", "span_full_m", "chord_full_m"):
+        full[key] = _number(src, f"reference.{key}", ref[key])
+        if full[key] <= 0:
+            reason = "reference area must be positive" if key == "area_full_m2" else "positive"
+            raise AeroDataError(src, f"reference.{key}", f"{reason}, got {full[key]:g}")
+    return AeroModel(
+        name=_string(src, "name", data["name"]),
+        area=full["area_full_m2"] / scale**2,
+        span=full["span_full_m"] / scale,
+        chord=full["chord_full_m"] / scale,
+        moment_reference=_numbers(
+            src, "reference.moment_reference_m", ref["moment_reference_m"], 3
+        ),
+        air_density=_number(src, "air.density_kg_m3", air["density_kg_m3"]),
+        alpha_deg=_numbers(src, "longitudinal.alpha_deg", lon["alpha_deg"]),
+        CL=_numbers(src, "longitudinal.CL", lon["CL"]),
+        CD=_numbers(src, "longitudinal.CD", lon["CD"]),
+        Cm=_numbers(src, "longitudinal.Cm", lon["Cm"]),
+        lateral_alpha_deg=_numbers(src, "lateral.alpha_deg", lat["alpha_deg"]),
+        CY=_numbers(src, "lateral.CY", lat["CY"]),
+        Cl=_numbers(src, "lateral.Cl", lat["Cl"]),
+        Cn=_numbers(src, "lateral.Cn", lat["Cn"]),
+        lateral_beta_deg=_number(src, "lateral.beta_deg", lat["beta_deg"]),
+        beta_law=_string(src, "lateral.beta_law", lat["beta_law"]),
+        cd_max_positive=_number(src, "extrapolation.cd_max_positive", ext["cd_max_positive"]),
+        cd_max_negative=_number(src, "extrapolation.cd_max_negative", ext["cd_max_negative"]),
+        extrapolation=_string(src, "extrapolation.method", ext["method"]),
+        scale=scale,
+        source=src,
+    )
+
+
+# ---------------------------------------------------------------------- plot
+
+
+def plot_coefficients(model: AeroModel, path: str | Path) -> Path:
+    """Plot the coefficients against alpha in [-90, 90] deg (table points marked) to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    deg = np.linspace(-90.0, 90.0, 721)
+    rad = np.radians(deg)
+    b_tab = math.radians(model.lateral_beta_deg)
+    c = model.coefficients(rad, 0.0)
+    cl = model.coefficients(rad, b_tab)
+    cn = _normal(rad, c["CL"], c["CD"])
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
+    for ax, tab in ((ax1, model.alpha_deg), (ax2, model.lateral_alpha_deg)):
+        ax.axvspan(-90, tab[0], color="0.92", lw=0)
+        ax.axvspan(tab[-1], 90, color="0.92", lw=0)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.grid(alpha=0.3)
+    for key, col in (("CL", "C0"), ("CD", "C1"), ("Cm", "C2")):
+        ax1.plot(deg, c[key], color=col, label=key)
+        ax1.plot(model.alpha_deg, getattr(model, key), "o", color=col, ms=4)
+    ax1.plot(deg, cn, "k--", lw=1, label="CN = CL cos a + CD sin a")
+    ax1.set_ylabel("coefficient (beta = 0)")
+    ax1.set_title(f"{model.name}\nshaded: beyond the tables (extrapolation, {model.extrapolation})")
+    ax1.legend(loc="upper left", fontsize=8)
+    for key, col in (("CY", "C3"), ("Cl", "C4"), ("Cn", "C5")):
+        ax2.plot(deg, cl[key], color=col, label=key)
+        ax2.plot(model.lateral_alpha_deg, getattr(model, key), "o", color=col, ms=4)
+    ax2.set_ylabel(f"coefficient (beta = {model.lateral_beta_deg:g} deg)")
+    ax2.set_xlabel("angle of attack alpha (deg)")
+    ax2.set_xlim(-90, 90)
+    ax2.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
