@@ -137,7 +137,9 @@ def build_functions(g: Geometry) -> dict[str, ca.Function]:
     nud_r = ca.solve(ca.jacobian(res_r, nud), -ca.substitute(res_r, nud, ca.DM.zeros(6)))
     t_r_sol = ca.substitute(t_r, nud, nud_r)
 
-    F = ca.Function
+    def F(name, ins, outs, in_names, out_names):  # dense outputs: numpy buffers need them
+        return ca.Function(name, ins, [ca.densify(o) for o in outs], in_names, out_names)
+
     fns = [
         F("rotation", [X], [R], ["X"], ["R"]),
         F("euler_rate_map", [X], [E], ["X"], ["E"]),
@@ -241,13 +243,25 @@ class Robot:
             self._maps[key] = self.functions[name].map(n, "serial")
         return self._maps[key]
 
+    def _buffer(self, name: str, n: int | None):
+        """Zero-copy evaluation buffer of ``functions[name]`` (or its map over n), cached."""
+        key = ("buffer", name, n)
+        if key not in self._maps:
+            f = self.functions[name] if n is None else self.mapped(name, n)
+            self._maps[key] = f.buffer()
+        return self._maps[key]
+
     def call(self, name: str, *args) -> tuple[np.ndarray, ...]:
         """Evaluate ``functions[name]`` on numpy arguments, batched when any is 2-D.
 
-        Single arguments are broadcast over a batch. Returns a tuple of numpy outputs.
+        Single arguments are broadcast over a batch. Returns a tuple of numpy outputs: vectors
+        as ``(k,)`` or ``(N, k)``, matrices as ``(r, c)`` or ``(N, r, c)``. Evaluation goes
+        through CasADi's zero-copy buffer interface (numpy memory in and out).
         """
         f = self.functions[name]
         widths = [f.size1_in(i) for i in range(f.n_in())]
+        if len(args) != len(widths):
+            raise InputError(f"{name}: expects {len(widths)} arguments, got {len(args)}")
         batches = [
             _as_batch(f"{name}: {f.name_in(i)}", a, w)
             for i, (a, w) in enumerate(zip(args, widths, strict=True))
@@ -255,31 +269,33 @@ class Robot:
         sizes = {b.shape[0] for b, is_b in batches if is_b}
         if len(sizes) > 1:
             raise InputError(f"{name}: batched inputs have different lengths {sorted(sizes)}")
-        for b, _ in batches:
+        for (b, _), i in zip(batches, range(len(batches)), strict=True):
             if not np.all(np.isfinite(b)):
-                raise InputError(f"{name}: inputs contain NaN or inf")
-        if not sizes:
-            res = f(*[b[0] for b, _ in batches])
-            res = res if isinstance(res, tuple) else (res,)
-            out = []
-            for k, r in enumerate(res):
-                arr = np.asarray(r.full())
-                out.append(arr[:, 0] if f.size2_out(k) == 1 else arr)
-            return tuple(out)
-        N = sizes.pop()
-        fm = self.mapped(name, N)
-        ins = [(b if is_b else np.repeat(b, N, axis=0)).T for b, is_b in batches]
-        res = fm(*ins)
-        res = res if isinstance(res, tuple) else (res,)
-        out = []
-        for k, r in enumerate(res):
+                raise InputError(f"{name}: input {f.name_in(i)} contains NaN or inf")
+        batched = bool(sizes)
+        N = sizes.pop() if batched else 1
+        buf, trigger = self._buffer(name, N if batched else None)
+        ins = [
+            np.ascontiguousarray(
+                b if (is_b or not batched) else np.broadcast_to(b, (N, b.shape[1]))
+            )
+            for b, is_b in batches
+        ]
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        outs = [np.empty((N * f.size2_out(k), f.size1_out(k))) for k in range(f.n_out())]
+        for k, o in enumerate(outs):
+            buf.set_res(k, memoryview(o))
+        trigger()
+        result = []
+        for k, o in enumerate(outs):
             rows, cols = f.size1_out(k), f.size2_out(k)
-            arr = np.asarray(r.full())
             if cols == 1:
-                out.append(arr.T.copy())
+                result.append(o if batched else o[0])
             else:
-                out.append(arr.reshape(rows, N, cols).transpose(1, 0, 2).copy())
-        return tuple(out)
+                block = o.reshape(N, cols, rows).transpose(0, 2, 1)
+                result.append(block if batched else np.ascontiguousarray(block[0]))
+        return tuple(result)
 
     # ------------------------------------------------------------------ kinematics
     def lengths(self, X) -> np.ndarray:

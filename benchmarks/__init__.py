@@ -1,0 +1,1 @@
+"""Benchmarks of wdpss-opt: each module exposes ``run(quick: bool) -> dict``."""
