@@ -243,6 +243,18 @@ class Robot:
             self._maps[key] = self.functions[name].map(n, "serial")
         return self._maps[key]
 
+    def _spec(self, name: str) -> tuple[list[int], list[str], list[tuple[int, int]]]:
+        """Input widths, input names and output shapes of ``functions[name]`` (cached)."""
+        key = ("spec", name, 0)
+        if key not in self._maps:
+            f = self.functions[name]
+            self._maps[key] = (
+                [f.size1_in(i) for i in range(f.n_in())],
+                [f.name_in(i) for i in range(f.n_in())],
+                [(f.size1_out(k), f.size2_out(k)) for k in range(f.n_out())],
+            )
+        return self._maps[key]
+
     def _buffer(self, name: str, n: int | None):
         """Zero-copy evaluation buffer of ``functions[name]`` (or its map over n), cached."""
         key = ("buffer", name, n)
@@ -258,12 +270,11 @@ class Robot:
         as ``(k,)`` or ``(N, k)``, matrices as ``(r, c)`` or ``(N, r, c)``. Evaluation goes
         through CasADi's zero-copy buffer interface (numpy memory in and out).
         """
-        f = self.functions[name]
-        widths = [f.size1_in(i) for i in range(f.n_in())]
+        widths, in_names, out_shapes = self._spec(name)
         if len(args) != len(widths):
             raise InputError(f"{name}: expects {len(widths)} arguments, got {len(args)}")
         batches = [
-            _as_batch(f"{name}: {f.name_in(i)}", a, w)
+            _as_batch(f"{name}: {in_names[i]}", a, w)
             for i, (a, w) in enumerate(zip(args, widths, strict=True))
         ]
         sizes = {b.shape[0] for b, is_b in batches if is_b}
@@ -271,7 +282,7 @@ class Robot:
             raise InputError(f"{name}: batched inputs have different lengths {sorted(sizes)}")
         for (b, _), i in zip(batches, range(len(batches)), strict=True):
             if not np.all(np.isfinite(b)):
-                raise InputError(f"{name}: input {f.name_in(i)} contains NaN or inf")
+                raise InputError(f"{name}: input {in_names[i]} contains NaN or inf")
         batched = bool(sizes)
         N = sizes.pop() if batched else 1
         buf, trigger = self._buffer(name, N if batched else None)
@@ -283,13 +294,12 @@ class Robot:
         ]
         for i, a in enumerate(ins):
             buf.set_arg(i, memoryview(a))
-        outs = [np.empty((N * f.size2_out(k), f.size1_out(k))) for k in range(f.n_out())]
+        outs = [np.empty((N * cols, rows)) for rows, cols in out_shapes]
         for k, o in enumerate(outs):
             buf.set_res(k, memoryview(o))
         trigger()
         result = []
-        for k, o in enumerate(outs):
-            rows, cols = f.size1_out(k), f.size2_out(k)
+        for o, (rows, cols) in zip(outs, out_shapes, strict=True):
             if cols == 1:
                 result.append(o if batched else o[0])
             else:
