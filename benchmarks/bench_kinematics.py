@@ -58,36 +58,59 @@ def run(quick: bool = False) -> dict:
     t_loop = timeit(lambda: [_numpy_one(g, X) for X in poses], max(1, repeats // 2))
     t_vec = timeit(lambda: _numpy_batch(g, poses), repeats)
     rows = {
-        "numpy loop (baseline)": scaled(t_loop, n / 1e6),
+        "numpy loop": scaled(t_loop, n / 1e6),
         "numpy vectorised": scaled(t_vec, n / 1e6),
         "casadi map, DM call": scaled(t_casadi_raw, n / 1e6),
         "casadi map, numpy wrapper": scaled(t_casadi, n / 1e6),
     }
-    base = rows["numpy loop (baseline)"]["median"]
+    base = rows["numpy loop"]["median"]
     for r in rows.values():
         r["ratio_to_baseline"] = base / r["median"]
+    sizes = [10, 100, 1000, n]
+    scaling = {"casadi map": [], "numpy vectorised": []}
+    for k in sizes:
+        sub = poses[:k]
+        t_c = timeit(lambda sub=sub: robot.call("lengths_and_structure", sub), repeats)
+        t_v = timeit(lambda sub=sub: _numpy_batch(g, sub), repeats)
+        scaling["casadi map"].append(t_c["median"])
+        scaling["numpy vectorised"].append(t_v["median"])
+    best = rows["casadi map, numpy wrapper"]["median"]
     return {
         "name": "kinematics",
+        "title": f"Lengths + structure matrix, {n} poses",
         "machine": machine(),
-        "poses": n,
-        "unit": "us per pose (lengths + structure matrix)",
+        "unit": "us per pose",
         "rows": rows,
-        "aim_us_per_pose": 2.0,
-        "meets_aim": rows["casadi map, numpy wrapper"]["median"] <= 2.0,
-        "n_instructions": {k: f.n_instructions() for k, f in robot.functions.items()},
+        "baseline": "numpy loop",
+        "aims": {
+            "batched lengths + A <= 2 us per pose": {
+                "target": 2.0,
+                "value": best,
+                "met": bool(best <= 2.0),
+            }
+        },
+        "scaling": {
+            "cost vs poses": {
+                "x": sizes,
+                "y": scaling,
+                "xlabel": "poses",
+                "ylabel": "total time (s)",
+            }
+        },
+        "extra": {"n_instructions": {k: f.n_instructions() for k, f in robot.functions.items()}},
     }
 
 
 def main(argv: list[str]) -> None:
     res = run(quick="--quick" in argv)
-    print(f"lengths + structure matrix, {res['poses']} poses ({res['machine']['cpu']})")
+    print(f"{res['title']} ({res['machine']['cpu']})")
     print(f"{'method':<28}{'median us/pose':>16}{'min':>10}{'max':>10}{'speed-up':>10}")
     for name, r in res["rows"].items():
         print(
             f"{name:<28}{r['median']:>16.3f}{r['min']:>10.3f}{r['max']:>10.3f}"
             f"{r['ratio_to_baseline']:>9.1f}x"
         )
-    print("n_instructions:", res["n_instructions"])
+    print("n_instructions:", res["extra"]["n_instructions"])
 
 
 if __name__ == "__main__":
