@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import LITERAL
+from conftest import LITERAL, PAPER
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from wdpss_opt import InputError, KinematicsError, Robot
 from wdpss_opt.errors import TopologyError
 
 RNG = np.random.default_rng(7)
+_ROBOT = Robot.from_file(PAPER)
 
 
 def _poses(robot, n):
@@ -130,3 +133,15 @@ def test_literal_geometry_fk_still_works():
     X = lit.home + np.r_[0, 0, 0, 0.0, 0.2, 0.1]
     res = lit.fk(lit.lengths(X), near=X, method="closed")
     np.testing.assert_allclose(res.X, X, atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    dp=st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3),
+    da=st.lists(st.floats(-60.0, 60.0), min_size=3, max_size=3),
+)
+def test_fk_roundtrip_property(dp, da):
+    rob = _ROBOT
+    X = rob.home + np.r_[dp, np.deg2rad(da)]
+    res = rob.fk(rob.lengths(X), near=X)
+    assert np.abs(res.X - X).max() <= 1e-9
