@@ -1,0 +1,33 @@
+"""Direct-collocation planning of attack-angle sweeps (formulation in ``docs/planning.md``).
+
+Python use::
+
+    from wdpss_opt.planning import plan, plot_plan
+    p = plan("problems/sweep_paper.toml")          # a scenario path, dict or Scenario
+    print(p.duration, p.tensions.min(), p.stats["solve_time"])
+    X, Xd, Xdd, tau = p.sample([0.5, 1.0])         # the collocation polynomials
+    p.save("sweep.npz"); plot_plan(p, "sweep.png")
+
+``Planner(scenario)`` keeps the built NLP and re-solves warm; ``plan_many(problems, executor)``
+runs a batch through any ``concurrent.futures.Executor`` (problems travel as paths or dicts and
+each worker process builds an NLP once per shape); ``max_frequency(scenario, amplitudes)`` finds
+the highest oscillation frequency the wires allow at each amplitude.
+"""
+
+from __future__ import annotations
+
+from .batch import max_frequency, plan, plan_many, planner_for, to_scenario
+from .planner import Planner
+from .plot import plot_plan
+from .result import Plan
+
+__all__ = [
+    "Plan",
+    "Planner",
+    "max_frequency",
+    "plan",
+    "plan_many",
+    "planner_for",
+    "plot_plan",
+    "to_scenario",
+]

@@ -1,0 +1,115 @@
+"""Entry points: plan one sweep, a batch through an Executor, the oscillation frequency limit."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from ..errors import InfeasibleError, InputError
+from ..scenario import Scenario, load_scenario, scenario_from_dict
+from .planner import Planner
+from .problem import layout
+from .result import Plan
+
+_PLANNERS: dict[tuple, Planner] = {}  # per process: one planner (NLP + warm start) per shape
+
+
+def to_scenario(problem: Scenario | str | Path | dict) -> Scenario:
+    """A Scenario from a Scenario, a path to a scenario file, or ``{"data": ..., "base_dir":
+    ...}`` / a plain scenario dict (relative paths then from the current folder)."""
+    if isinstance(problem, Scenario):
+        return problem
+    if isinstance(problem, str | Path):
+        return load_scenario(problem)
+    if isinstance(problem, dict):
+        if "data" in problem:
+            return scenario_from_dict(
+                problem["data"], problem.get("source", "<memory>"), problem.get("base_dir", ".")
+            )
+        return scenario_from_dict(problem)
+    raise InputError(f"plan: expected a Scenario, a path or a dict, got {type(problem).__name__}")
+
+
+def planner_for(sc: Scenario, intervals: int | None = None, solver: str | None = None) -> Planner:
+    """This process's Planner for the scenario's shape (built on first use)."""
+    key = (id(sc.robot), layout(sc, intervals).key, solver or sc.solver.name)
+    pl = _PLANNERS.get(key)
+    if pl is None or pl.scenario.robot is not sc.robot:
+        pl = _PLANNERS[key] = Planner(sc, intervals, solver)
+    return pl
+
+
+def plan(
+    problem: Scenario | str | Path | dict,
+    *,
+    intervals: int | None = None,
+    solver: str | None = None,
+    warm: bool = False,
+) -> Plan:
+    """Plan one sweep. ``warm=True`` starts from this process's last solution of the same shape
+    (the NLP itself is always reused)."""
+    sc = to_scenario(problem)
+    return planner_for(sc, intervals, solver).solve(sc, warm=warm)
+
+
+def _plan_worker(args: tuple) -> Plan | Exception:
+    problem, kw = args
+    try:
+        return plan(problem, **kw)
+    except InfeasibleError as exc:  # returned, not raised: one infeasible case keeps the batch
+        return exc
+
+
+def plan_many(
+    problems: Iterable[Scenario | str | Path | dict],
+    executor: cf.Executor | None = None,
+    *,
+    warm: bool = True,
+    **kw: Any,
+) -> list[Plan | InfeasibleError]:
+    """Plan a batch, in order; infeasible cases come back as their InfeasibleError.
+
+    ``executor``: any ``concurrent.futures.Executor`` (default: serial in this process). Each
+    problem is sent as what pickles cheaply (a Scenario pickles as its source dict); workers cache
+    one NLP per shape, so a process pool pays the build once per worker. ``warm`` chains warm
+    starts between consecutive problems of a worker.
+    """
+    items = [(p, dict(kw, warm=warm)) for p in problems]
+    if executor is None:
+        return [_plan_worker(it) for it in items]
+    return list(executor.map(_plan_worker, items))
+
+
+def max_frequency(
+    problem: Scenario | str | Path | dict, amplitudes_deg: Iterable[float], **kw: Any
+) -> list[tuple[float, float | None]]:
+    """Highest frequency (Hz) of the scenario's oscillation the wires allow, per amplitude.
+
+    Each amplitude is a minimum-period problem (``frequency_hz`` left free, objective ``time``)
+    warm-started from the previous amplitude. Returns ``[(amplitude_deg, f_max or None)]``, None
+    where even the slowest period is infeasible.
+    """
+    sc = to_scenario(problem)
+    if sc.sweep.kind != "oscillation":
+        raise InputError("max_frequency: the scenario's sweep must be an oscillation")
+    out = []
+    warm = False
+    for a in amplitudes_deg:
+        v = sc.replace(
+            {
+                "sweep.amplitude_deg": float(a),
+                "sweep.frequency_hz": None,
+                "objective.time": max(sc.objective.time, 1.0),
+            }
+        )
+        try:
+            p = plan(v, warm=warm, **kw)
+        except InfeasibleError:
+            out.append((float(a), None))
+            warm = False
+            continue
+        out.append((float(a), p.stats["frequency_hz"]))
+        warm = True
+    return out

@@ -1,0 +1,237 @@
+"""Infeasible requests: a cheap static check before solving, and words for a failed solve.
+
+Before solving, every pose where the plan must be at rest (start, end, holds) is checked with a
+linear feasibility problem (scipy's HiGHS): is there a tension set within the limits with
+``A t + w_gravity + w_aero = 0`` at the home position? After a failed solve, the final iterate's
+constraint violations (and, where the dynamics absorbed the failure, the multipliers of the
+inequalities) say which constraint binds, and where along the sweep.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import linprog
+
+from ..errors import InfeasibleError, SolverError
+from ..scenario import AXES, Scenario
+from .nlp import NLP
+from .problem import Layout, rest_angles
+
+_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def static_margin(sc: Scenario, X: np.ndarray) -> float:
+    """Largest s (N) with ``A t = -(w_grav + w_aero)``, ``t_min + s <= t <= t_max - s``.
+
+    Negative: no tension set within the limits holds the pose still.
+    """
+    from .guess import aero_wrench
+
+    r, lim = sc.robot, sc.limits
+    A = r.structure_matrix(X)
+    w = r.gravity_wrench(X) + aero_wrench(r, X[None, :], sc.wind_speed)[0]
+    n = r.n_wires
+    # variables (t, s): max s; t - s >= t_min, t + s <= t_max
+    c = np.zeros(n + 1)
+    c[-1] = -1.0
+    A_ub = np.block([[-np.eye(n), np.ones((n, 1))], [np.eye(n), np.ones((n, 1))]])
+    b_ub = np.concatenate([-lim.tension_min, lim.tension_max])
+    A_eq = np.hstack([A, np.zeros((6, 1))])
+    res = linprog(
+        c,
+        A_ub=A_ub,
+        b_ub=b_ub,
+        A_eq=A_eq,
+        b_eq=-w,
+        bounds=[(None, None)] * n + [(None, 1e6)],
+        method="highs",
+    )
+    if res.status != 0:
+        return -np.inf
+    return float(res.x[-1])
+
+
+def check_request(sc: Scenario, lay: Layout) -> None:
+    """Raise InfeasibleError if a sweep angle is outside the limits or a rest pose is not static."""
+    ax, lim = AXES[sc.sweep.axis], sc.limits
+    lo, hi = lim.attitude_min[ax - 3], lim.attitude_max[ax - 3]
+    extremes = [(p.start, p.end) for p in lay.phases]
+    angs = [a for pair in extremes for a in pair]
+    if sc.sweep.kind == "oscillation":
+        angs = [sc.sweep.angles[0] - sc.sweep.amplitude, sc.sweep.angles[0] + sc.sweep.amplitude]
+    for a in angs:
+        if not lo <= a <= hi:
+            raise InfeasibleError(
+                f"attitude limit: the sweep reaches {sc.sweep.axis} {math.degrees(a):.2f} deg, "
+                f"outside [limits] attitude_min_deg/attitude_max_deg "
+                f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg of {sc.source}"
+            )
+    for a, where in rest_angles(lay):
+        X = sc.robot.home.copy()
+        X[ax] = a
+        s = static_margin(sc, X) - lim.tension_margin
+        if s < 0:
+            raise InfeasibleError(
+                f"static workspace: no tension set within [{lim.tension_min.min():g}, "
+                f"{lim.tension_max.max():g}] N holds the model still at {sc.sweep.axis} "
+                f"{math.degrees(a):.2f} deg ({where}, home position"
+                + (f", wind {sc.wind_speed:.1f} m/s" if sc.wind_speed else "")
+                + ")"
+                + ("" if not np.isfinite(s) else f": best tension margin {s:.3g} N")
+            )
+
+
+def violations(nlp: NLP, out: dict, data: dict) -> dict:
+    """Constraint and bound violations of a solver's final iterate, by group."""
+    g, x = out["g"], out["x"]
+    lbg, ubg, lbx, ubx = data["lbg"], data["ubg"], data["lbx"], data["ubx"]
+    vg = np.maximum(lbg - g, g - ubg).clip(min=0)
+    vx = np.maximum(lbx - x, x - ubx).clip(min=0)
+    eq = vg[nlp.ig_eq]
+    return {
+        "g": vg,
+        "x": vx,
+        "eq": eq,
+        "t": vg[nlp.ig_t],
+        "v": vg[nlp.ig_v],
+        "max": float(max(vg.max(initial=0), vx.max(initial=0))),
+    }
+
+
+def _where(sc: Scenario, lay: Layout, nlp: NLP, x: np.ndarray, data: dict, k: int, q: int) -> str:
+    """'t = 3.21 s (pitch 12.3 deg, move 2 from -35 to -25 deg)' for interval k, check point q."""
+    h_fixed = data["p"][: len(nlp.fixed_phases)]
+    h_of = {ph: h_fixed[j] for j, ph in enumerate(nlp.fixed_phases)}
+    h_of.update({ph: x[nlp.ih[j]] for j, ph in enumerate(nlp.free_phases)})
+    h = np.array([h_of[int(nlp.phase_of[i])] for i in range(nlp.K)])
+    t = float(np.sum(h[:k]) + nlp.check_tau[q] * h[k])
+    ax = AXES[sc.sweep.axis]
+    if q == 0:
+        ang = x[nlp.iz[k, ax]]
+    elif q <= nlp.d:
+        ang = x[nlp.iZ[k, q - 1, ax]]
+    else:
+        ang = x[nlp.iz[k + 1, ax]]
+    ph = lay.phases[int(nlp.phase_of[k])]
+    i_kind = sum(1 for p in lay.phases[: int(nlp.phase_of[k]) + 1] if p.kind == ph.kind)
+    desc = (
+        f"hold {i_kind} at {math.degrees(ph.start):.1f} deg"
+        if ph.kind == "hold"
+        else f"{'move' if ph.kind == 'move' else 'sweep'}"
+        + (f" {i_kind}" if len(lay.phases) > 1 else "")
+        + f" from {math.degrees(ph.start):.1f} to {math.degrees(ph.end):.1f} deg"
+    )
+    if lay.periodic:
+        desc = "oscillation"
+    return f"t = {t:.3f} s ({sc.sweep.axis} {math.degrees(ang):.2f} deg, {desc})"
+
+
+def _describe_x(sc: Scenario, nlp: NLP, i: int, high: bool) -> tuple[str, int, int]:
+    """Name of the bound on x[i] and its (interval, check point)."""
+    names = sc.robot.geometry.wire_names
+    lim = sc.limits
+    hit = np.argwhere(nlp.itau == i)
+    if hit.size:
+        k, w = hit[0]
+        val = lim.actuator_max[w] if high else lim.actuator_min[w]
+        return (
+            f"actuator force limit: wire {w + 1} ({names[w]}) at its "
+            f"{'maximum' if high else 'minimum'} {val:g} N (limits.actuator_"
+            f"{'max' if high else 'min'})",
+            int(k),
+            0,
+        )
+    if np.any(nlp.ih == i):
+        return ("phase duration: a step length reached its bound (sweep too long/short)", 0, 0)
+    for arr, off in ((nlp.iz, 0), (nlp.iZ, 1)):
+        hit = np.argwhere(arr == i)
+        if hit.size:
+            k, c = int(hit[0][0]), int(hit[0][-1])
+            q = 0 if off == 0 else int(hit[0][1]) + 1
+            if k == nlp.K:
+                k, q = nlp.K - 1, nlp.m - 1
+            comp = _NAMES[c % 6] + (" rate" if c >= 6 else "")
+            if c >= 6:
+                return (
+                    f"stillness during a hold: {comp} at its still_tolerance "
+                    f"{sc.sweep.still_tolerance:g}",
+                    k,
+                    q,
+                )
+            if c == AXES[sc.sweep.axis]:
+                return (
+                    f"attitude reference: {comp} at the edge of its tolerance band "
+                    f"(sweep.tolerance_deg / angle_tolerance_deg, or the attitude limits)",
+                    k,
+                    q,
+                )
+            return f"position/attitude box: {comp} at its [limits] bound", k, q
+    hit = np.argwhere(nlp.ia == i)
+    k, q = (int(hit[0][0]), int(hit[0][1])) if hit.size else (0, 0)
+    return "rest at the ends of the sweep (zero acceleration)", k, q
+
+
+def _describe_g(sc: Scenario, nlp: NLP, i: int, high: bool) -> tuple[str, int, int]:
+    names = sc.robot.geometry.wire_names
+    lim = sc.limits
+    for arr, what in ((nlp.ig_t, "tension"), (nlp.ig_v, "wire speed")):
+        hit = np.argwhere(arr == i)
+        if hit.size:
+            k, q, w = (int(v) for v in hit[0])
+            if what == "tension":
+                val = lim.tension_max[w] if high else lim.tension_min[w]
+                return (
+                    f"tension limit: wire {w + 1} ({names[w]}) "
+                    f"{'above its maximum' if high else 'below its minimum'} {val:g} N",
+                    k,
+                    q,
+                )
+            return (
+                f"wire speed limit: wire {w + 1} ({names[w]}) at "
+                f"{lim.wire_speed_max:g} m/s (limits.wire_speed_max)",
+                k,
+                q,
+            )
+    k, kind = nlp.ig_tag[i]
+    return f"{kind} constraints", int(k), 0
+
+
+def raise_failure(
+    sc: Scenario, lay: Layout, nlp: NLP, out: dict, data: dict, stats: dict, viol: dict
+) -> None:
+    """Raise InfeasibleError (or SolverError) describing why the solve failed."""
+    x, g = out["x"], out["g"]
+    status = stats["status"]
+    ineq = np.concatenate([nlp.ig_t.ravel(), nlp.ig_v.ravel()])
+    v_in = viol["g"][ineq]
+    if viol["max"] <= 1e-5:
+        raise SolverError(
+            f"{stats['solver']} stopped with status {status} after "
+            f"{stats['iterations']} iterations on a feasible point; raise "
+            f"solver.max_iter or loosen solver.tol"
+        )
+    if v_in.size and v_in.max() > 1e-4:
+        i = int(ineq[np.argmax(v_in)])
+        name, k, q = _describe_g(sc, nlp, i, g[i] > data["ubg"][i])
+        amount = float(v_in.max())
+    else:
+        # the dynamics took the violation: the binding inequality has the largest multiplier
+        lam_g = np.abs(out["lam_g"])
+        lam_g[nlp.ig_eq] = 0.0
+        lam_x = np.abs(out["lam_x"])
+        lam_x[data["lbx"] == data["ubx"]] = 0.0
+        if lam_g.max(initial=0) >= lam_x.max(initial=0) and lam_g.size:
+            i = int(np.argmax(lam_g))
+            name, k, q = _describe_g(sc, nlp, i, out["lam_g"][i] > 0)
+        else:
+            i = int(np.argmax(lam_x))
+            name, k, q = _describe_x(sc, nlp, i, out["lam_x"][i] > 0)
+        amount = float(viol["eq"].max())
+        name += "; the dynamics cannot be met with it"
+    raise InfeasibleError(
+        f"{name}, binding at {_where(sc, lay, nlp, x, data, k, q)} "
+        f"(largest violation {amount:.3g}; {stats['solver']} status {status})"
+        f" [{sc.source}]"
+    )

@@ -1,0 +1,77 @@
+"""Initial guess: a smooth interpolation of the sweep with tensions that realise it.
+
+The swept angle follows the phase references (or a rest-to-rest ramp on moves) with its rates
+and accelerations; the other coordinates stay at home. At every check point the wrench the wires
+must exert (``robot.inverse_dynamics``, with the aero wrench when the wind is on) is shared out
+by :func:`wdpss_opt.tension.distribute_many` when that module is available and succeeds, else by
+the least-squares tension ``t = t_ref + A^+ (w - A t_ref)``; ``tau = t - f_act`` is averaged over
+each interval (tau is piecewise constant).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import Robot
+from ..scenario import AXES, Scenario
+from .nlp import NLP, aero_function
+from .problem import Layout, guess_angle
+
+
+def aero_wrench(robot: Robot, X: np.ndarray, V: float) -> np.ndarray:
+    """Aero wrench (N, 6) at poses X (N, 6) for wind speed V (m/s); zeros when V = 0."""
+    if V <= 0:
+        return np.zeros_like(X)
+    f = aero_function(robot).map(X.shape[0])
+    return np.asarray(f(X.T, V).full()).T
+
+
+def tensions_for(robot: Robot, X, w_wires, t_ref) -> np.ndarray:
+    """Tensions (N, n) with ``A t = w_wires``: OSQP distribution if available, else lstsq."""
+    try:
+        from .. import tension  # noqa: F401  (issue 3; optional until it lands)
+
+        res = tension.distribute_many(
+            robot, X, w_ext=-w_wires - robot.gravity_wrench(X), t_ref=t_ref
+        )
+        t = np.asarray([r.tensions for r in res] if isinstance(res, list) else res.tensions)
+        if t.shape == (X.shape[0], robot.n_wires) and np.all(np.isfinite(t)):
+            return t
+    except Exception:  # noqa: BLE001 - any failure falls back to the least-squares guess
+        pass
+    A = robot.structure_matrix(X)
+    r = w_wires - np.einsum("kij,j->ki", A, t_ref)
+    return t_ref + np.einsum("kji,kj->ki", np.linalg.pinv(A), r)
+
+
+def initial_guess(sc: Scenario, lay: Layout, nlp: NLP, T_phase: list[float]) -> np.ndarray:
+    """The decision vector of the guess (see :class:`~wdpss_opt.planning.nlp.NLP`)."""
+    robot, K, d, m = sc.robot, nlp.K, nlp.d, nlp.m
+    h = np.concatenate([[T / p.K] * p.K for T, p in zip(T_phase, lay.phases, strict=True)])
+    tk = np.concatenate([[0.0], np.cumsum(h)])
+    tc = tk[:-1, None] + nlp.check_tau[None, :] * h[:, None]  # (K, m)
+    ax = AXES[sc.sweep.axis]
+    a, ad, add = guess_angle(lay, T_phase, np.concatenate([tk, tc.ravel()]))
+    N = a.size
+    X = np.repeat(robot.home[None, :], N, axis=0)
+    Xd, Xdd = np.zeros((N, 6)), np.zeros((N, 6))
+    X[:, ax], Xd[:, ax], Xdd[:, ax] = a, ad, add
+    x = np.zeros(nlp.nx)
+    x[nlp.iz] = np.concatenate([X[: K + 1], Xd[: K + 1]], axis=1)
+    Xc, Xdc, Xddc = X[K + 1 :], Xd[K + 1 :], Xdd[K + 1 :]
+    x[nlp.iZ] = np.concatenate([Xc, Xdc], axis=1).reshape(K, m, 12)[:, 1 : d + 1, :]
+    x[nlp.ia] = Xddc.reshape(K, m, 6)
+    w_ext = aero_wrench(robot, Xc, sc.wind_speed)
+    w_wires, f_act = robot.inverse_dynamics(Xc, Xdc, Xddc, w_ext)
+    lim = sc.limits
+    t_ref = (
+        np.full(robot.n_wires, sc.objective.t_ref)
+        if sc.objective.t_ref is not None
+        else 0.5 * (lim.tension_min + lim.tension_max)
+    )
+    t = tensions_for(robot, Xc, w_wires, t_ref)
+    tau = (t - f_act).reshape(K, m, robot.n_wires).mean(axis=1)
+    x[nlp.itau] = np.clip(tau, lim.actuator_min, lim.actuator_max)
+    for j, ph in enumerate(nlp.free_phases):
+        x[nlp.ih[j]] = T_phase[ph] / lay.phases[ph].K
+    return x

@@ -1,0 +1,227 @@
+"""Planner: fills the cached NLP's bounds and parameters from a scenario, solves, checks.
+
+``Planner(scenario)`` finds (or builds) the NLP of the scenario's shape, then ``solve()`` fills in
+the numbers (durations, angles, limits, wind, weights), starts from a smooth interpolation of the
+sweep (or the previous solution: a warm start) and returns a :class:`Plan`. Requests that cannot
+be met raise :class:`~wdpss_opt.errors.InfeasibleError` naming the constraint and where it binds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import InfeasibleError, InputError, SolverError
+from ..scenario import AXES, Scenario
+from . import diagnose
+from .guess import initial_guess
+from .nlp import NLP, nlp_for
+from .problem import Layout, guess_duration, layout
+from .result import Plan
+
+_OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "success", "Success"}
+H_MIN, H_MAX = 1e-3, 5.0  # bounds of a free step length, s
+
+
+class Planner:
+    """Plans the sweeps of one problem shape; re-solves with new data and a warm start.
+
+    ``planner = Planner(scenario); plan = planner.solve()``; then
+    ``planner.solve(scenario.replace({"sweep.rate": 0.2}), warm=True)`` reuses the NLP (same
+    shape) and starts from the last solution.
+    """
+
+    def __init__(
+        self, scenario: Scenario, intervals: int | None = None, solver: str | None = None
+    ) -> None:
+        self.scenario = scenario
+        self.intervals = intervals
+        self.solver_name = solver or scenario.solver.name
+        self.layout: Layout = layout(scenario, intervals)
+        t0 = time.perf_counter()
+        self.nlp: NLP = nlp_for(scenario.robot, self.layout)
+        self.build_time = time.perf_counter() - t0
+        self.last: dict | None = None
+
+    def solve(
+        self, scenario: Scenario | None = None, warm: bool | None = None, check_statics: bool = True
+    ) -> Plan:
+        """Plan ``scenario`` (default: the planner's own); ``warm`` defaults to True when a
+        previous solution of this planner exists."""
+        sc = scenario or self.scenario
+        lay = layout(sc, self.intervals)
+        if lay.key != self.layout.key or sc.robot is not self.scenario.robot:
+            raise InputError(
+                "Planner.solve: scenario has another problem shape; use a new Planner (or plan())"
+            )
+        warm = self.last is not None if warm is None else warm
+        if check_statics:
+            diagnose.check_request(sc, lay)
+        nlp = self.nlp
+        T_guess = [guess_duration(p) for p in lay.phases]
+        data = _bounds(sc, lay, nlp, T_guess)
+        if warm and self.last is not None:
+            x0, lam_x, lam_g = self.last["x"], self.last["lam_x"], self.last["lam_g"]
+        else:
+            x0, lam_x, lam_g = initial_guess(sc, lay, nlp, T_guess), None, None
+            warm = False
+        so = sc.solver
+        t0 = time.perf_counter()
+        solver, solver_build = nlp.solver(
+            self.solver_name, warm, so.options, so.max_iter, so.tol, so.verbose
+        )
+        build = time.perf_counter() - t0
+        args = dict(
+            x0=np.clip(x0, data["lbx"], data["ubx"]),
+            p=data["p"],
+            lbx=data["lbx"],
+            ubx=data["ubx"],
+            lbg=data["lbg"],
+            ubg=data["ubg"],
+        )
+        if lam_x is not None:
+            args.update(lam_x0=lam_x, lam_g0=lam_g)
+        t0 = time.perf_counter()
+        try:
+            res = solver(**args)
+        except RuntimeError as exc:
+            raise SolverError(f"{self.solver_name} failed: {str(exc).splitlines()[-1]}") from None
+        wall = time.perf_counter() - t0
+        st = solver.stats()
+        out = {k: np.asarray(res[k].full()).ravel() for k in ("x", "g", "lam_g", "lam_x")}
+        status = st.get("return_status", "unknown")
+        stats = {
+            "solver": self.solver_name,
+            "status": status,
+            "success": bool(st.get("success")),
+            "iterations": int(st.get("iter_count", -1)),
+            "solve_time": wall,
+            "build_time": self.build_time + nlp.symbolic_time * 0 + build,
+            "solver_build_time": solver_build,
+            "objective": float(res["f"]),
+            "warm": bool(warm),
+            "n_variables": nlp.nx,
+            "n_constraints": nlp.ng,
+            "intervals": nlp.K,
+            "degree": lay.degree,
+            "scheme": lay.scheme,
+        }
+        viol = diagnose.violations(nlp, out, data)
+        stats["max_violation"] = viol["max"]
+        if not (stats["success"] or status in _OK) or viol["max"] > 1e-5:
+            diagnose.raise_failure(sc, lay, nlp, out, data, stats, viol)
+        self.last = {"x": out["x"], "lam_x": out["lam_x"], "lam_g": out["lam_g"]}
+        return _plan(sc, lay, nlp, out, data, stats)
+
+
+def _axis_pose(sc: Scenario, angle: float) -> np.ndarray:
+    X = sc.robot.home.copy()
+    X[AXES[sc.sweep.axis]] = angle
+    return X
+
+
+def _bounds(sc: Scenario, lay: Layout, nlp: NLP, T_guess) -> dict:
+    """lbx/ubx, lbg/ubg and p of one solve (see nlp.NLP for the index arrays)."""
+    lim, n, K, ax = sc.limits, nlp.n, nlp.K, AXES[sc.sweep.axis]
+    lbx, ubx = np.full(nlp.nx, -np.inf), np.full(nlp.nx, np.inf)
+    Xlo = np.concatenate([lim.position_min, lim.attitude_min])
+    Xhi = np.concatenate([lim.position_max, lim.attitude_max])
+    for idx in (nlp.iz[:, :6], nlp.iZ[:, :, :6]):
+        lbx[idx], ubx[idx] = Xlo, Xhi
+    lbx[nlp.itau], ubx[nlp.itau] = lim.actuator_min, lim.actuator_max
+    lbx[nlp.ih], ubx[nlp.ih] = H_MIN, H_MAX
+    k0 = 0
+    for p in lay.phases:
+        ks = np.arange(k0, k0 + p.K)
+        s_z = (ks - k0) / p.K  # normalised phase time of z_k
+        s_Z = (ks[:, None] - k0 + nlp.check_tau[None, 1 : nlp.d + 1]) / p.K
+        if p.kind == "track":
+            for idx, s in ((nlp.iz[ks, ax], s_z), (nlp.iZ[ks, :, ax], s_Z)):
+                ref = p.reference(s)
+                lbx[idx] = np.maximum(lbx[idx], ref - p.tolerance)
+                ubx[idx] = np.minimum(ubx[idx], ref + p.tolerance)
+        if p.kind == "hold":
+            kk = np.arange(k0, k0 + p.K + 1)
+            for idx in (nlp.iz[kk, ax], nlp.iZ[ks, :, ax]):
+                lbx[idx], ubx[idx] = p.start - p.tolerance, p.start + p.tolerance
+            for idx in (nlp.iz[kk, 6:], nlp.iZ[ks, :, 6:]):
+                lbx[idx], ubx[idx] = -p.still, p.still
+        k0 += p.K
+    if not lay.periodic:
+        for k, ang, q in ((0, lay.phases[0].start, 0), (K, lay.phases[-1].end, nlp.m - 1)):
+            Xb = _axis_pose(sc, ang)
+            lbx[nlp.iz[k, :6]] = ubx[nlp.iz[k, :6]] = Xb
+            lbx[nlp.iz[k, 6:]] = ubx[nlp.iz[k, 6:]] = 0.0
+            ia = nlp.ia[min(k, K - 1), q]
+            lbx[ia] = ubx[ia] = 0.0
+    else:  # the oscillation's phase: the swept angle starts at the mean, rising
+        ph = lay.phases[0]
+        lbx[nlp.iz[0, ax]] = ubx[nlp.iz[0, ax]] = ph.reference(np.array(0.0))
+    bad = np.nonzero(lbx > ubx + 1e-12)[0]
+    if bad.size:
+        raise InfeasibleError(_bound_conflict(sc, nlp, int(bad[0])))
+    lbg, ubg = np.zeros(nlp.ng), np.zeros(nlp.ng)
+    lbg[nlp.ig_t] = lim.tension_min + lim.tension_margin
+    ubg[nlp.ig_t] = lim.tension_max - lim.tension_margin
+    lbg[nlp.ig_v], ubg[nlp.ig_v] = -lim.wire_speed_max, lim.wire_speed_max
+    obj = sc.objective
+    t_ref = (
+        np.full(n, obj.t_ref)
+        if obj.t_ref is not None
+        else 0.5 * (lim.tension_min + lim.tension_max)
+    )
+    h_fixed = [lay.phases[i].duration / lay.phases[i].K for i in nlp.fixed_phases]
+    p = np.concatenate([h_fixed, [sc.wind_speed], t_ref, [obj.time, obj.effort, obj.smoothness]])
+    return {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg, "p": p, "t_ref": t_ref}
+
+
+def _bound_conflict(sc: Scenario, nlp: NLP, i: int) -> str:
+    where = np.argwhere(nlp.iz == i)
+    comp = int(where[0, 1]) if where.size else int(np.argwhere(nlp.iZ == i)[0, 2])
+    names = ["x", "y", "z", "roll", "pitch", "yaw"]
+    what = names[comp % 6] + ("" if comp < 6 else " rate")
+    return (
+        f"attitude/position limits: the sweep asks for {what} outside the [limits] box "
+        f"(attitude_min_deg/attitude_max_deg, position_min/max) of {sc.source}"
+    )
+
+
+def _plan(sc: Scenario, lay: Layout, nlp: NLP, out: dict, data: dict, stats: dict) -> Plan:
+    x, K, d = out["x"], nlp.K, nlp.d
+    h = np.empty(K)
+    h_fixed = data["p"][: len(nlp.fixed_phases)]
+    h_of = {ph: h_fixed[j] for j, ph in enumerate(nlp.fixed_phases)}
+    h_of.update({ph: x[nlp.ih[j]] for j, ph in enumerate(nlp.free_phases)})
+    for k in range(K):
+        h[k] = h_of[int(nlp.phase_of[k])]
+    t = np.concatenate([[0.0], np.cumsum(h)])
+    Z = x[nlp.iz]
+    nodes = np.concatenate([Z[:-1, None, :], x[nlp.iZ]], axis=1)
+    gt = out["g"][nlp.ig_t]  # (K, m, n)
+    tensions = np.concatenate([gt[:, 0, :], gt[-1:, -1, :]], axis=0)
+    stats["duration"] = float(t[-1])
+    stats["tension_min"] = float(gt.min())
+    stats["tension_max"] = float(gt.max())
+    stats["wire_speed_max"] = float(np.abs(out["g"][nlp.ig_v]).max())
+    if sc.sweep.kind == "oscillation":
+        stats["frequency_hz"] = sc.sweep.periods / float(t[-1])
+    return Plan(
+        t=t,
+        X=Z[:, :6],
+        Xd=Z[:, 6:],
+        tau=x[nlp.itau],
+        tensions=tensions,
+        geometry=str(sc.geometry_path),
+        nodes=nodes,
+        degree=d,
+        scheme=lay.scheme,
+        stats=stats,
+        axis=AXES[sc.sweep.axis],
+        name=sc.name,
+    )
+
+
+def angle_deg(X: np.ndarray, axis: int) -> float:
+    return math.degrees(float(X[axis]))

@@ -1,0 +1,545 @@
+"""Scenario files: an attack-angle sweep on a rig, with its objective, limits and solver settings.
+
+A scenario is a TOML file (format in ``docs/planning.md``) that names its geometry file by a path
+relative to itself and describes one sweep. Units: SI, except angles, which are typed in degrees
+(keys ending in ``_deg``). Rates are in **rad/s** (the paper gives 0.157 rad/s). Unknown keys are
+errors; every error is a :class:`~wdpss_opt.errors.ScenarioError` naming the file, the field and
+the reason. Everything but ``geometry`` and ``[sweep]`` has a default.
+
+Stable API (the tracking controllers build on it)::
+
+    sc = load_scenario("problems/sweep_paper.toml")
+    sc.robot            # wdpss_opt.model.Robot of the geometry (cached per file)
+    sc.geometry_path    # absolute Path of the geometry file
+    sc.sweep            # Sweep: kind, axis, angles (rad), rate (rad/s), holds (s), ...
+    sc.sweep.reference(t)   # attack-angle reference (rad) where the sweep defines one
+    sc.wind_speed       # m/s (0.0 = wind off); sc.aero_data: Path or None (shipped data)
+    sc.objective, sc.collocation, sc.limits, sc.solver
+    sc.replace({"sweep.rate": 0.2, "wind_speed": 10.0})   # a validated variant
+
+Scenarios pickle as their source dictionary (cheap to send to a process pool); the robot is
+rebuilt, once per process and geometry file, on the other side.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ScenarioError
+from .model import Robot
+
+AXES = {"roll": 3, "pitch": 4, "yaw": 5}
+KINDS = ("continuous", "dwell", "oscillation")
+SCHEMES = ("radau", "legendre")
+SOLVERS = ("ipopt", "fatrop")
+EFFORTS = ("tension", "actuator")
+
+_TOP = {
+    "name",
+    "description",
+    "geometry",
+    "wind_speed",
+    "aero_data",
+    "sweep",
+    "objective",
+    "collocation",
+    "limits",
+    "solver",
+}
+_SWEEP = {
+    "continuous": {"kind", "axis", "start_deg", "end_deg", "rate", "ramp", "tolerance_deg"},
+    "dwell": {
+        "kind",
+        "axis",
+        "angles_deg",
+        "hold",
+        "move_time",
+        "angle_tolerance_deg",
+        "still_tolerance",
+    },
+    "oscillation": {
+        "kind",
+        "axis",
+        "mean_deg",
+        "amplitude_deg",
+        "frequency_hz",
+        "periods",
+        "tolerance_deg",
+    },
+}
+_REQUIRED = {
+    "continuous": {"start_deg", "end_deg"},
+    "dwell": {"angles_deg"},
+    "oscillation": {"mean_deg", "amplitude_deg"},
+}
+_OBJECTIVE = {"time", "effort", "effort_kind", "t_ref", "smoothness"}
+_COLLOCATION = {"intervals", "degree", "scheme", "move_intervals", "hold_intervals"}
+_LIMITS = {
+    "actuator_min",
+    "actuator_max",
+    "wire_speed_max",
+    "tension_min",
+    "tension_max",
+    "position_min",
+    "position_max",
+    "attitude_min_deg",
+    "attitude_max_deg",
+    "tension_margin",
+}
+_SOLVER = {"name", "max_iter", "tol", "verbose", "options"}
+
+_ROBOTS: dict[tuple[str, float], Robot] = {}
+
+
+def robot_for(path: str | Path) -> Robot:
+    """The Robot of a geometry file, built once per process per (file, modification time)."""
+    p = Path(path).resolve()
+    key = (str(p), p.stat().st_mtime)
+    if key not in _ROBOTS:
+        _ROBOTS[key] = Robot.from_file(p)
+    return _ROBOTS[key]
+
+
+# ---------------------------------------------------------------------------------- dataclasses
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """The attack-angle motion to plan (angles in rad, times in s, rates in rad/s).
+
+    kind "continuous": from ``angles[0]`` to ``angles[1]``; with ``rate`` the attitude follows a
+        ramp-cruise-ramp reference at that cruise rate (``ramp`` s of raised-cosine acceleration at
+        each end, duration ``|delta| / rate + ramp``) within ``tolerance``; without ``rate`` the
+        duration is free (minimum time).
+    kind "dwell": through ``angles``, holding each still for ``hold[i]`` s (``|Xd|`` within
+        ``still_tolerance``, angle within ``tolerance``); moves take ``move_time`` s, or are free.
+    kind "oscillation": ``angles[0] + amplitude sin(2 pi frequency t)``, periodic over
+        ``periods`` periods, within ``tolerance``; without ``frequency`` the planner finds the
+        highest frequency the wires allow.
+    """
+
+    kind: str
+    axis: str
+    angles: tuple[float, ...]
+    rate: float | None = None
+    ramp: float = 1.0
+    tolerance: float = math.radians(0.05)
+    hold: tuple[float, ...] = ()
+    move_time: float | None = None
+    still_tolerance: float = 1e-3
+    amplitude: float = 0.0
+    frequency: float | None = None
+    periods: int = 1
+
+    @property
+    def index(self) -> int:
+        """Index of the swept angle in the pose X (3 roll, 4 pitch, 5 yaw)."""
+        return AXES[self.axis]
+
+    @property
+    def duration(self) -> float | None:
+        """Duration fixed by the sweep itself (s), or None when the planner chooses it."""
+        if self.kind == "continuous":
+            if self.rate is None:
+                return None
+            return abs(self.angles[1] - self.angles[0]) / self.rate + self.ramp
+        if self.kind == "oscillation":
+            return None if self.frequency is None else self.periods / self.frequency
+        if self.move_time is None:
+            return None
+        return sum(self.hold) + self.move_time * (len(self.angles) - 1)
+
+    def reference(self, t, duration: float | None = None) -> np.ndarray:
+        """Reference angle (rad) at times ``t`` (s) of a continuous sweep with a rate, or of an
+        oscillation (give ``duration`` when the frequency is free)."""
+        t = np.asarray(t, dtype=float)
+        T = self.duration if duration is None else duration
+        if T is None or self.kind == "dwell":
+            raise ValueError("this sweep has no attitude reference without a duration")
+        if self.kind == "oscillation":
+            return self.angles[0] + self.amplitude * np.sin(2 * np.pi * self.periods * t / T)
+        return ramp_profile(t, self.angles[0], self.angles[1], T, min(self.ramp, T))
+
+
+def ramp_profile(t, a0: float, a1: float, T: float, ramp: float) -> np.ndarray:
+    """Rest-to-rest ramp-cruise-ramp from a0 to a1 in T s, raised-cosine accelerations of ramp s.
+
+    Velocity ``w (s/r - sin(2 pi s/r)/(2 pi))`` on the first ramp, ``w`` cruising, mirrored at the
+    end; ``w = (a1 - a0) / (T - ramp)``. Twice continuously differentiable.
+    """
+    t = np.clip(np.asarray(t, dtype=float), 0.0, T)
+    if ramp <= 0:
+        return a0 + (a1 - a0) * t / T
+    w = (a1 - a0) / (T - ramp)
+
+    def up(s):  # angle travelled during the first s seconds of a ramp
+        s = np.clip(s, 0.0, ramp)
+        return w * (s * s / (2 * ramp) + ramp / (4 * np.pi**2) * (np.cos(2 * np.pi * s / ramp) - 1))
+
+    half = w * ramp / 2
+    mid = a0 + half + w * (t - ramp)
+    out = np.where(t < ramp, a0 + up(t), mid)
+    return np.where(t > T - ramp, a1 - up(T - t), out)
+
+
+@dataclasses.dataclass(frozen=True)
+class Objective:
+    """Weights of the cost: ``time * T + effort * integral(e^2) / n + smoothness * sum(dtau^2)``.
+
+    ``effort_kind`` "tension": ``e = t - t_ref`` (t_ref, N, defaults to the middle of the tension
+    limits); "actuator": ``e = tau`` (N). ``smoothness`` weighs squared jumps of tau between
+    intervals (N^2). Units of the weights: 1/s, 1/(N^2 s), 1/N^2.
+    """
+
+    time: float = 0.0
+    effort: float = 1e-4
+    effort_kind: str = "tension"
+    t_ref: float | None = None
+    smoothness: float = 1e-4
+
+
+@dataclasses.dataclass(frozen=True)
+class Collocation:
+    """Direct-collocation grid: ``intervals`` (continuous, oscillation) or ``move_intervals`` per
+    move and ``hold_intervals`` per hold (dwell), polynomial ``degree`` and ``scheme``."""
+
+    intervals: int = 100
+    degree: int = 3
+    scheme: str = "radau"
+    move_intervals: int = 12
+    hold_intervals: int = 2
+
+
+@dataclasses.dataclass(frozen=True)
+class Limits:
+    """Path limits. Tensions (n,) N; actuator force (n,) N; wire speed m/s; position box (3,) m
+    (absolute, fixed frame); attitude box (3,) rad; ``tension_margin`` N kept inside the limits."""
+
+    tension_min: np.ndarray
+    tension_max: np.ndarray
+    actuator_min: np.ndarray
+    actuator_max: np.ndarray
+    wire_speed_max: float
+    position_min: np.ndarray
+    position_max: np.ndarray
+    attitude_min: np.ndarray
+    attitude_max: np.ndarray
+    tension_margin: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverOptions:
+    """NLP solver: ``name`` ipopt | fatrop, iteration limit, tolerance, extra plugin options."""
+
+    name: str = "ipopt"
+    max_iter: int = 1000
+    tol: float = 1e-8
+    verbose: bool = False
+    options: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scenario:
+    """A loaded scenario (see the module docstring for the stable attributes)."""
+
+    name: str
+    source: str
+    geometry_path: Path
+    robot: Robot
+    sweep: Sweep
+    objective: Objective
+    collocation: Collocation
+    limits: Limits
+    solver: SolverOptions
+    wind_speed: float = 0.0
+    aero_data: Path | None = None
+    data: dict = dataclasses.field(default_factory=dict, repr=False)
+    base_dir: str = "."
+
+    def __reduce__(self):
+        return (scenario_from_dict, (self.data, self.source, self.base_dir))
+
+    def replace(self, overrides: dict[str, Any]) -> Scenario:
+        """A new scenario with dotted keys replaced, e.g. ``{"sweep.rate": 0.2}`` (validated)."""
+        data = copy.deepcopy(self.data)
+        for key, value in overrides.items():
+            *path, last = key.split(".")
+            node = data
+            for p in path:
+                node = node.setdefault(p, {})
+            if value is None:
+                node.pop(last, None)
+            else:
+                node[last] = value
+        return scenario_from_dict(data, self.source, self.base_dir)
+
+
+# ---------------------------------------------------------------------------------- loading
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (errors: :class:`ScenarioError`)."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise ScenarioError(p, "<file>", f"cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(p, "<file>", f"is not valid TOML ({exc})") from None
+    return scenario_from_dict(data, str(p), str(p.resolve().parent))
+
+
+def scenario_from_dict(
+    data: dict[str, Any], source: str = "<memory>", base_dir: str | Path = "."
+) -> Scenario:
+    """Validate a scenario given as a dictionary; relative paths are taken from ``base_dir``."""
+    _keys(source, "<top>", data, _TOP, {"geometry", "sweep"})
+    base = Path(base_dir)
+    geo = data["geometry"]
+    if not isinstance(geo, str):
+        raise ScenarioError(source, "geometry", "must be a path (string)")
+    geometry_path = (base / geo).resolve()
+    if not geometry_path.is_file():
+        raise ScenarioError(source, "geometry", f"file {geometry_path} does not exist")
+    robot = robot_for(geometry_path)
+    wind = _num(source, "wind_speed", data.get("wind_speed", 0.0), lo=0.0)
+    aero = data.get("aero_data")
+    aero_path = None
+    if aero is not None:
+        if not isinstance(aero, str):
+            raise ScenarioError(source, "aero_data", "must be a path (string)")
+        aero_path = (base / aero).resolve()
+        if not aero_path.is_file():
+            raise ScenarioError(source, "aero_data", f"file {aero_path} does not exist")
+    sweep = _sweep(source, data["sweep"])
+    return Scenario(
+        name=str(data.get("name", Path(source).stem)),
+        source=str(source),
+        geometry_path=geometry_path,
+        robot=robot,
+        sweep=sweep,
+        objective=_objective(source, data.get("objective", {}), sweep),
+        collocation=_collocation(source, data.get("collocation", {})),
+        limits=_limits(source, data.get("limits", {}), robot),
+        solver=_solver(source, data.get("solver", {})),
+        wind_speed=wind,
+        aero_data=aero_path,
+        data=copy.deepcopy(data),
+        base_dir=str(base),
+    )
+
+
+def _keys(src, where, table, allowed, required=frozenset()) -> None:
+    if not isinstance(table, dict):
+        raise ScenarioError(src, where, "must be a table")
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(
+                src,
+                f"{where}.{k}" if where != "<top>" else k,
+                f"unknown key (allowed: {', '.join(sorted(allowed))})",
+            )
+    for k in sorted(required):
+        if k not in table:
+            raise ScenarioError(src, f"{where}.{k}" if where != "<top>" else k, "is required")
+
+
+def _num(src, field, value, lo=None, hi=None, strict_lo=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(src, field, f"must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ScenarioError(src, field, "must be finite")
+    if lo is not None and (v < lo or (strict_lo and v == lo)):
+        raise ScenarioError(src, field, f"must be {'>' if strict_lo else '>='} {lo:g}, got {v:g}")
+    if hi is not None and v > hi:
+        raise ScenarioError(src, field, f"must be <= {hi:g}, got {v:g}")
+    return v
+
+
+def _int(src, field, value, lo) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(src, field, f"must be an integer, got {value!r}")
+    if value < lo:
+        raise ScenarioError(src, field, f"must be >= {lo}, got {value}")
+    return int(value)
+
+
+def _choice(src, field, value, options) -> str:
+    if value not in options:
+        raise ScenarioError(src, field, f"must be one of {', '.join(options)}, got {value!r}")
+    return value
+
+
+def _vec(src, field, value, n) -> np.ndarray:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return np.full(n, _num(src, field, value))
+    if not isinstance(value, list) or len(value) != n:
+        raise ScenarioError(src, field, f"must be a number or a list of {n} numbers")
+    return np.array([_num(src, f"{field}[{i}]", v) for i, v in enumerate(value)])
+
+
+def _angle(src, field, value) -> float:
+    v = _num(src, field, value, lo=-180.0, hi=180.0)
+    return math.radians(v)
+
+
+def _sweep(src, s) -> Sweep:
+    if not isinstance(s, dict):
+        raise ScenarioError(src, "sweep", "must be a table")
+    kind = _choice(src, "sweep.kind", s.get("kind"), KINDS)
+    _keys(src, "sweep", s, _SWEEP[kind], _REQUIRED[kind])
+    axis = _choice(src, "sweep.axis", s.get("axis", "pitch"), tuple(AXES))
+    if kind == "continuous":
+        a0 = _angle(src, "sweep.start_deg", s["start_deg"])
+        a1 = _angle(src, "sweep.end_deg", s["end_deg"])
+        if a0 == a1:
+            raise ScenarioError(src, "sweep.end_deg", "must differ from start_deg")
+        rate = s.get("rate")
+        rate = None if rate is None else _num(src, "sweep.rate", rate, lo=0.0, strict_lo=True)
+        ramp = _num(src, "sweep.ramp", s.get("ramp", 1.0), lo=0.0)
+        tol = math.radians(
+            _num(src, "sweep.tolerance_deg", s.get("tolerance_deg", 0.05), lo=0.0, strict_lo=True)
+        )
+        return Sweep(kind, axis, (a0, a1), rate=rate, ramp=ramp, tolerance=tol)
+    if kind == "dwell":
+        angles = s["angles_deg"]
+        if not isinstance(angles, list) or len(angles) < 1:
+            raise ScenarioError(src, "sweep.angles_deg", "must be a non-empty list of angles")
+        ang = tuple(_angle(src, f"sweep.angles_deg[{i}]", a) for i, a in enumerate(angles))
+        hold = s.get("hold", 2.0)
+        if isinstance(hold, list):
+            if len(hold) != len(ang):
+                raise ScenarioError(src, "sweep.hold", f"must have {len(ang)} entries")
+            holds = tuple(
+                _num(src, f"sweep.hold[{i}]", h, lo=0.0, strict_lo=True) for i, h in enumerate(hold)
+            )
+        else:
+            holds = (_num(src, "sweep.hold", hold, lo=0.0, strict_lo=True),) * len(ang)
+        mt = s.get("move_time")
+        mt = None if mt is None else _num(src, "sweep.move_time", mt, lo=0.0, strict_lo=True)
+        tol = math.radians(
+            _num(
+                src,
+                "sweep.angle_tolerance_deg",
+                s.get("angle_tolerance_deg", 0.01),
+                lo=0.0,
+                strict_lo=True,
+            )
+        )
+        still = _num(
+            src, "sweep.still_tolerance", s.get("still_tolerance", 1e-3), lo=0.0, strict_lo=True
+        )
+        return Sweep(
+            kind, axis, ang, hold=holds, move_time=mt, tolerance=tol, still_tolerance=still
+        )
+    mean = _angle(src, "sweep.mean_deg", s["mean_deg"])
+    amp = math.radians(_num(src, "sweep.amplitude_deg", s["amplitude_deg"], lo=0.0, strict_lo=True))
+    f = s.get("frequency_hz")
+    f = None if f is None else _num(src, "sweep.frequency_hz", f, lo=0.0, strict_lo=True)
+    periods = _int(src, "sweep.periods", s.get("periods", 1), 1)
+    tol = math.radians(
+        _num(src, "sweep.tolerance_deg", s.get("tolerance_deg", 0.05), lo=0.0, strict_lo=True)
+    )
+    return Sweep(kind, axis, (mean,), amplitude=amp, frequency=f, periods=periods, tolerance=tol)
+
+
+def _objective(src, o, sweep: Sweep) -> Objective:
+    _keys(src, "objective", o, _OBJECTIVE)
+    free_time = sweep.duration is None
+    time = _num(src, "objective.time", o.get("time", 1.0 if free_time else 0.0), lo=0.0)
+    if free_time and time == 0.0:
+        raise ScenarioError(
+            src,
+            "objective.time",
+            "must be > 0 when the sweep leaves the duration free (no rate / move_time / frequency)",
+        )
+    t_ref = o.get("t_ref")
+    t_ref = None if t_ref is None else _num(src, "objective.t_ref", t_ref, lo=0.0)
+    return Objective(
+        time=time,
+        effort=_num(src, "objective.effort", o.get("effort", 1e-4), lo=0.0),
+        effort_kind=_choice(src, "objective.effort_kind", o.get("effort_kind", "tension"), EFFORTS),
+        t_ref=t_ref,
+        smoothness=_num(src, "objective.smoothness", o.get("smoothness", 1e-4), lo=0.0),
+    )
+
+
+def _collocation(src, c) -> Collocation:
+    _keys(src, "collocation", c, _COLLOCATION)
+    return Collocation(
+        intervals=_int(src, "collocation.intervals", c.get("intervals", 100), 2),
+        degree=_int(src, "collocation.degree", c.get("degree", 3), 1),
+        scheme=_choice(src, "collocation.scheme", c.get("scheme", "radau"), SCHEMES),
+        move_intervals=_int(src, "collocation.move_intervals", c.get("move_intervals", 12), 2),
+        hold_intervals=_int(src, "collocation.hold_intervals", c.get("hold_intervals", 2), 1),
+    )
+
+
+def _limits(src, lim, robot: Robot) -> Limits:
+    _keys(src, "limits", lim, _LIMITS)
+    n = robot.n_wires
+    g = robot.geometry
+    tmin = _vec(src, "limits.tension_min", lim.get("tension_min", list(g.tension_min)), n)
+    tmax = _vec(src, "limits.tension_max", lim.get("tension_max", list(g.tension_max)), n)
+    amin = _vec(src, "limits.actuator_min", lim.get("actuator_min", 0.0), n)
+    amax = _vec(src, "limits.actuator_max", lim.get("actuator_max", 400.0), n)
+    home = robot.home
+    pmin = _vec(src, "limits.position_min", lim.get("position_min", list(home[:3] - 0.2)), 3)
+    pmax = _vec(src, "limits.position_max", lim.get("position_max", list(home[:3] + 0.2)), 3)
+    att_lo = _vec(src, "limits.attitude_min_deg", lim.get("attitude_min_deg", -89.0), 3)
+    att_hi = _vec(src, "limits.attitude_max_deg", lim.get("attitude_max_deg", 89.0), 3)
+    for name, lo, hi in (
+        ("tension", tmin, tmax),
+        ("actuator", amin, amax),
+        ("position", pmin, pmax),
+        ("attitude", att_lo, att_hi),
+    ):
+        bad = np.nonzero(lo >= hi)[0]
+        if bad.size:
+            key = {
+                "tension": "tension_max",
+                "actuator": "actuator_max",
+                "position": "position_max",
+                "attitude": "attitude_max_deg",
+            }[name]
+            raise ScenarioError(src, f"limits.{key}", f"must exceed the minimum (entry {bad[0]})")
+    if np.any(tmin < 0):
+        raise ScenarioError(src, "limits.tension_min", "wires can only pull: must be >= 0")
+    if np.any(np.abs(att_lo) > 90) or np.any(np.abs(att_hi) > 90):
+        raise ScenarioError(src, "limits.attitude_min_deg", "Z-Y-X angles: keep within +/-90")
+    return Limits(
+        tension_min=tmin,
+        tension_max=tmax,
+        actuator_min=amin,
+        actuator_max=amax,
+        wire_speed_max=_num(
+            src, "limits.wire_speed_max", lim.get("wire_speed_max", 2.0), lo=0.0, strict_lo=True
+        ),
+        position_min=pmin,
+        position_max=pmax,
+        attitude_min=np.radians(att_lo),
+        attitude_max=np.radians(att_hi),
+        tension_margin=_num(src, "limits.tension_margin", lim.get("tension_margin", 0.0), lo=0.0),
+    )
+
+
+def _solver(src, s) -> SolverOptions:
+    _keys(src, "solver", s, _SOLVER)
+    opts = s.get("options", {})
+    if not isinstance(opts, dict):
+        raise ScenarioError(src, "solver.options", "must be a table of plugin options")
+    verbose = s.get("verbose", False)
+    if not isinstance(verbose, bool):
+        raise ScenarioError(src, "solver.verbose", "must be true or false")
+    return SolverOptions(
+        name=_choice(src, "solver.name", s.get("name", "ipopt"), SOLVERS),
+        max_iter=_int(src, "solver.max_iter", s.get("max_iter", 1000), 1),
+        tol=_num(src, "solver.tol", s.get("tol", 1e-8), lo=0.0, strict_lo=True),
+        verbose=verbose,
+        options=dict(opts),
+    )
