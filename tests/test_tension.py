@@ -1,0 +1,382 @@
+"""Tension distribution: three solvers agree, feasibility matches an independent LP, invariances."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from wdpss_opt import tension as T
+from wdpss_opt.errors import InfeasibleError, InputError
+from wdpss_opt.model import Robot
+from wdpss_opt.rotations import rot_zyx_np
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "problems" / "wdpss8_paper.toml"
+LITERAL = ROOT / "problems" / "wdpss8_paper_literal.toml"
+
+
+@pytest.fixture(scope="module")
+def robot() -> Robot:
+    return Robot.from_file(PAPER)
+
+
+@pytest.fixture(scope="module")
+def literal() -> Robot:
+    return Robot.from_file(LITERAL)
+
+
+def _random_poses(robot, rng, n, ang_deg=60.0, pos=0.1):
+    P = np.tile(robot.home, (n, 1))
+    P[:, :3] += rng.uniform(-pos, pos, (n, 3))
+    P[:, 3:] += np.deg2rad(rng.uniform(-ang_deg, ang_deg, (n, 3)))
+    return P
+
+
+def _required(robot, P, w):
+    """b = -(gravity + w_ext) from the model's own wrappers (not the tension module's)."""
+    return -(robot.gravity_wrench(P) + w)
+
+
+def _lp_feasible(A, b, lo, hi):
+    """Independent phase-1 LP: is there t with A t = b, lo <= t <= hi? (None: undecidable)."""
+    n = A.shape[1]
+
+    def feas(lo_, hi_):
+        res = linprog(
+            np.zeros(n), A_eq=A, b_eq=b, bounds=list(zip(lo_, hi_, strict=True)), method="highs"
+        )
+        return res.status == 0
+
+    tight = feas(lo + 1e-6, hi - 1e-6)
+    loose = feas(lo - 1e-6, hi + 1e-6)
+    if tight:
+        return True
+    if not loose:
+        return False
+    return None
+
+
+def _unconstrained(A, b, t_ref, W):
+    """Closed-form equality-constrained optimum (valid when no limit is active)."""
+    Wi = np.linalg.inv(W)
+    return t_ref + Wi @ A.T @ np.linalg.solve(A @ Wi @ A.T, b - A @ t_ref)
+
+
+def test_500_random_feasible_poses_three_solvers_agree(robot):
+    rng = np.random.default_rng(1)
+    P = _random_poses(robot, rng, 1000)
+    w = rng.normal(0.0, 30.0, (1000, 6))
+    ref = T.distribute_many(robot, P, w, solver="polygon")
+    keep = np.nonzero(ref.ok)[0][:500]
+    assert keep.size == 500
+    P, w = P[keep], w[keep]
+    poly = T.distribute_many(robot, P, w, solver="polygon")
+    osqp = T.distribute_many(robot, P, w, solver="osqp")
+    quad = T.distribute_many(robot, P, w, solver="quadprog")
+    A = robot.structure_matrix(P)
+    b = _required(robot, P, w)
+    lo, hi = robot.tension_min, robot.tension_max
+    for batch in (poly, osqp, quad):
+        assert batch.ok.all(), batch.solver
+        t = batch.tensions
+        assert np.all(t >= lo) and np.all(t <= hi), batch.solver
+        res = np.abs(np.einsum("kij,kj->ki", A, t) - b).max()
+        assert res <= 1e-8, (batch.solver, res)
+        np.testing.assert_allclose(
+            batch.residual, np.abs(np.einsum("kij,kj->ki", A, t) - b).max(axis=1), atol=1e-12
+        )
+        np.testing.assert_allclose(batch.margin, np.minimum(t - lo, hi - t).min(axis=1), atol=1e-12)
+    assert np.abs(poly.tensions - osqp.tensions).max() <= 1e-5
+    assert np.abs(poly.tensions - quad.tensions).max() <= 1e-5
+    # Some limits are active in this sample: the test exercises the constrained case too.
+    at_limit = np.isclose(poly.tensions, lo, atol=1e-9) | np.isclose(poly.tensions, hi, atol=1e-9)
+    assert at_limit.any(axis=1).sum() >= 50
+    # Where no limit is active, the optimum is the closed-form equality-constrained one.
+    free = np.nonzero(~at_limit.any(axis=1))[0][:50]
+    W = np.eye(8)
+    t_ref = 0.5 * (lo + hi)
+    for k in free:
+        np.testing.assert_allclose(
+            poly.tensions[k], _unconstrained(A[k], b[k], t_ref, W), atol=1e-9
+        )
+
+
+@pytest.mark.parametrize("solver", ["daqp", "proxqp", "clarabel"])
+def test_other_qpsolvers_backends_agree(robot, solver):
+    rng = np.random.default_rng(2)
+    P = _random_poses(robot, rng, 40)
+    w = rng.normal(0.0, 15.0, (40, 6))
+    ref = T.distribute_many(robot, P, w, solver="polygon")
+    other = T.distribute_many(robot, P, w, solver=solver)
+    assert other.solver == solver
+    np.testing.assert_array_equal(ref.status, other.status)
+    m = ref.ok
+    assert m.sum() >= 30
+    assert np.abs(ref.tensions[m] - other.tensions[m]).max() <= 1e-5
+
+
+def test_weights_and_reference(robot):
+    rng = np.random.default_rng(3)
+    P = _random_poses(robot, rng, 60, ang_deg=45)
+    w = rng.normal(0.0, 10.0, (60, 6))
+    Wd = rng.uniform(0.5, 3.0, 8)
+    B = rng.normal(size=(8, 8))
+    Wf = B @ B.T + 8 * np.eye(8)
+    t_ref = rng.uniform(20.0, 120.0, 8)
+    for W in (Wd, Wf):
+        poly = T.distribute_many(robot, P, w, t_ref=t_ref, W=W, solver="polygon")
+        osqp = T.distribute_many(robot, P, w, t_ref=t_ref, W=W, solver="osqp")
+        quad = T.distribute_many(robot, P, w, t_ref=t_ref, W=W, solver="quadprog")
+        m = poly.ok
+        assert m.sum() >= 50
+        np.testing.assert_array_equal(poly.status, osqp.status)
+        np.testing.assert_array_equal(poly.status, quad.status)
+        assert np.abs(poly.tensions[m] - osqp.tensions[m]).max() <= 1e-5
+        assert np.abs(poly.tensions[m] - quad.tensions[m]).max() <= 1e-5
+    # Interior optimum equals the closed form with the weights.
+    X = robot.home
+    A = robot.structure_matrix(X)
+    b = -robot.gravity_wrench(X)
+    r = T.distribute(robot, X, t_ref=np.full(8, 80.0), W=Wf, solver="polygon")
+    np.testing.assert_allclose(r.tensions, _unconstrained(A, b, np.full(8, 80.0), Wf), atol=1e-9)
+
+
+def test_infeasibility_agrees_with_independent_lp(robot):
+    """Grid over pitch and a vertical external force that crosses the workspace boundary."""
+    pitch = np.deg2rad(np.linspace(-85.0, 85.0, 12))
+    fz = np.linspace(-900.0, 900.0, 15)
+    PP, FF = np.meshgrid(pitch, fz, indexing="ij")
+    P = np.tile(robot.home, (PP.size, 1))
+    P[:, 4] = PP.ravel()
+    w = np.zeros((PP.size, 6))
+    w[:, 2] = FF.ravel()
+    A = robot.structure_matrix(P)
+    b = _required(robot, P, w)
+    lo, hi = robot.tension_min, robot.tension_max
+    truth = [_lp_feasible(A[k], b[k], lo, hi) for k in range(len(P))]
+    decided = np.array([x is not None for x in truth])
+    truth = np.array([bool(x) for x in truth])
+    assert decided.sum() >= len(P) - 3
+    assert truth[decided].sum() >= 20 and (~truth[decided]).sum() >= 20  # crosses the boundary
+    for solver in ("polygon", "osqp", "quadprog"):
+        batch = T.distribute_many(robot, P, w, solver=solver)
+        np.testing.assert_array_equal(batch.ok[decided], truth[decided], err_msg=solver)
+        bad = decided & ~truth
+        assert set(batch.status[bad]) == {"infeasible"}
+        assert np.all(batch.margin[bad] < 0)
+        assert np.all(batch.margin[decided & truth] >= 0)
+        for k in np.nonzero(bad)[0]:
+            msg = batch.messages[k]
+            assert msg.startswith("cannot produce"), msg
+            # the negative margin is the uniform violation that makes the pose feasible
+            widen = -batch.margin[k] + 1e-6
+            assert _lp_feasible(A[k], b[k], lo - widen, hi + widen)
+            assert not _lp_feasible(A[k], b[k], lo - widen + 2e-3, hi + widen - 2e-3)
+            # the reported tensions meet the wrench exactly
+            assert np.abs(A[k] @ batch.tensions[k] - b[k]).max() <= 1e-6
+
+
+def test_infeasible_message_names_the_direction_and_raise(robot):
+    X = robot.home
+    w = np.array([0.0, 0.0, 5000.0, 0.0, 0.0, 0.0])  # pushes up: wires must pull down 4990 N
+    for solver in ("osqp", "polygon", "quadprog"):
+        r = T.distribute(robot, X, w_ext=w, solver=solver)
+        assert r.status == "infeasible" and not r.ok
+        assert "cannot produce force along -z" in r.message, r.message
+        assert "roll, pitch, yaw" in r.message
+        assert r.margin < 0
+    with pytest.raises(InfeasibleError, match="force along -z"):
+        T.distribute(robot, X, w_ext=w, raise_on_infeasible=True)
+
+
+def test_osqp_certificate_is_a_farkas_direction(robot):
+    """The direction in the message really bounds what the wires can do."""
+    rng = np.random.default_rng(4)
+    spec = T.make_spec(robot)
+    hits = 0
+    for _ in range(60):
+        X = _random_poses(robot, rng, 1, ang_deg=70)[0]
+        w = rng.normal(0.0, 150.0, 6)
+        r = T.distribute(robot, X, w_ext=w)
+        if r.status != "infeasible":
+            continue
+        hits += 1
+        part = r.message.split("direction force (")[1]
+        f = [float(v) for v in part.split(")")[0].split(",")]
+        m = [float(v) for v in part.split("moment (")[1].split(")")[0].split(",")]
+        d = np.array(f + m)
+        A = robot.structure_matrix(X)
+        b = -(robot.gravity_wrench(X) + w)
+        c = A.T @ d
+        cap = np.sum(np.where(c > 0, c * spec.t_max, c * spec.t_min))
+        assert d @ b > cap - 0.02 * np.abs(c).sum()  # rounding of the printed direction
+    assert hits >= 5
+
+
+def test_reference_point_invariance(robot):
+    """Nose-referenced and midpoint-referenced descriptions give the same tensions."""
+    g = robot.geometry
+    nose = g.attach[0]
+    robot_n = Robot(g.with_reference(nose))
+    np.testing.assert_allclose(robot_n.geometry.attach[0], 0.0, atol=1e-15)
+    rng = np.random.default_rng(5)
+    P = _random_poses(robot, rng, 60, ang_deg=50)
+    w = rng.normal(0.0, 10.0, (60, 6))
+    R = rot_zyx_np(P[:, 3:])
+    r_off = np.einsum("kij,j->ki", R, nose)
+    Pn = P.copy()
+    Pn[:, :3] += r_off
+    wn = w.copy()
+    wn[:, 3:] = w[:, 3:] - np.cross(r_off, w[:, :3])  # moment about the nose joint
+    for solver in ("polygon", "osqp"):
+        a = T.distribute_many(robot, P, w, solver=solver)
+        c = T.distribute_many(robot_n, Pn, wn, solver=solver)
+        np.testing.assert_array_equal(a.status, c.status)
+        assert a.ok.sum() >= 50
+        assert np.abs(a.tensions[a.ok] - c.tensions[a.ok]).max() <= 1e-6
+
+
+def test_reference_invariance_with_com_offset(robot):
+    import dataclasses
+
+    g = dataclasses.replace(robot.geometry, com=np.array([0.05, -0.02, 0.01]))
+    rm = Robot(g)
+    nose = g.attach[0]
+    rn = Robot(g.with_reference(nose))
+    X = robot.home.copy()
+    X[3:] = np.deg2rad([10.0, 25.0, -15.0])
+    Xn = X.copy()
+    Xn[:3] += rot_zyx_np(X[3:]) @ nose
+    a = T.distribute(rm, X, solver="polygon")
+    c = T.distribute(rn, Xn, solver="polygon")
+    assert a.ok and c.ok
+    np.testing.assert_allclose(a.tensions, c.tensions, atol=1e-8)
+    # the com offset matters: the tensions differ from the centred model
+    assert np.abs(a.tensions - T.distribute(robot, X, solver="polygon").tensions).max() > 1e-3
+
+
+def test_gravity_free_mode_and_precomputed_A(robot):
+    X = robot.home.copy()
+    X[3:] = np.deg2rad([5.0, 30.0, 10.0])
+    w = np.array([1.0, -2.0, 3.0, 0.1, 0.2, -0.3])
+    base = T.distribute(robot, X, w_ext=w)
+    A = robot.structure_matrix(X)
+    wg = robot.gravity_wrench(X)
+    free = T.TensionSolver(robot, include_gravity=False)
+    r1 = free.solve(X, w_ext=wg + w)
+    r2 = free.solve(None, w_ext=wg + w, A=A)
+    r3 = T.TensionSolver(robot).solve(X, w_ext=w, A=A)
+    for r in (r1, r2, r3):
+        assert r.ok
+        np.testing.assert_allclose(r.tensions, base.tensions, atol=1e-7)
+    # a perturbed A is used as given
+    A2 = A * 1.01
+    r4 = T.TensionSolver(robot).solve(X, w_ext=w, A=A2)
+    assert np.abs(A2 @ r4.tensions + wg + w).max() <= 1e-8
+
+
+def test_warm_start_same_answer_fewer_iterations(robot):
+    N = 200
+    P = np.tile(robot.home, (N, 1))
+    P[:, 4] = np.deg2rad(np.linspace(-60.0, 60.0, N))
+    P[:, 5] = np.deg2rad(np.linspace(-20.0, 30.0, N))
+    warm = T.distribute_many(robot, P, solver="osqp", warm_start=True)
+    cold = T.distribute_many(robot, P, solver="osqp", warm_start=False)
+    assert warm.ok.all() and cold.ok.all()
+    assert np.abs(warm.tensions - cold.tensions).max() <= 1e-8
+    assert warm.iterations.sum() < cold.iterations.sum()
+
+
+def test_result_types(robot):
+    r = T.distribute(robot, robot.home)
+    assert isinstance(r.status, T.Status) and r.status == "solved" and r.ok
+    assert r.solver == "osqp" and r.message == "" and r.iterations > 0 and r.solve_time > 0
+    with pytest.raises(AttributeError):
+        r.margin = 0.0  # frozen
+    b = T.distribute_many(robot, np.tile(robot.home, (3, 1)), solver="polygon")
+    assert len(b) == 3 and b.result(1).ok
+    np.testing.assert_allclose(b.result(1).tensions, r.tensions, atol=1e-8)
+
+
+def test_rank_at_exactly_90_degrees(robot):
+    """ERRATA: rank 3 at pitch +/-90, 4 at yaw +/-90, 5 at roll +/-90 (home position)."""
+    expected = {3: 5, 4: 3, 5: 4}
+    for axis, rank in expected.items():
+        for sign in (1.0, -1.0):
+            X = robot.home.copy()
+            X[axis] = sign * np.pi / 2
+            A = robot.structure_matrix(X)
+            s = np.linalg.svd(A, compute_uv=False)
+            assert int(np.sum(s > 1e-9 * s[0])) == rank
+            X[axis] = sign * np.deg2rad(89.9)
+            s = np.linalg.svd(robot.structure_matrix(X), compute_uv=False)
+            assert s[-1] > 1e-4 * s[0]
+            X[axis] = sign * np.pi / 2
+            # the polygon method refuses a rank-deficient A; OSQP still balances gravity there
+            # (gravity lies in the range of A), with the same optimum as the dense quadprog
+            rp = T.distribute(robot, X, solver="polygon")
+            assert rp.status == "solver_error" and f"rank {rank}" in rp.message
+            ro = T.distribute(robot, X, solver="osqp")
+            rq = T.distribute(robot, X, solver="quadprog")
+            assert ro.ok and rq.ok
+            np.testing.assert_allclose(ro.tensions, rq.tensions, atol=1e-5)
+
+
+def test_literal_geometry_holds_no_pose(literal):
+    rng = np.random.default_rng(6)
+    P = [_random_poses(literal, rng, 150, ang_deg=85, pos=0.2)]
+    for axis in (3, 4, 5):
+        S = np.tile(literal.home, (37, 1))
+        S[:, axis] = np.deg2rad(np.linspace(-89.0, 89.0, 37))
+        P.append(S)
+    P = np.vstack(P)
+    batch = T.distribute_many(literal, P, solver="polygon")
+    assert not batch.ok.any()
+    assert np.all(batch.margin < 0)
+    A = literal.structure_matrix(P)
+    b = -literal.gravity_wrench(P)
+    lo, hi = literal.tension_min, literal.tension_max
+    for k in range(0, len(P), 7):
+        assert _lp_feasible(A[k], b[k], lo, hi) is False
+    # even with slack wires allowed (t >= 0) and huge limits no pose at attitude 0 is held
+    r = T.distribute(literal, literal.home, t_min=0.0, t_max=1e5)
+    assert r.status == "infeasible" and "moment about" in r.message
+
+
+def test_bad_input(robot):
+    X = robot.home
+    bad = [
+        dict(X=np.r_[X[:5], np.nan]),
+        dict(X=X[:5]),
+        dict(X=X, w_ext=np.r_[np.zeros(5), np.inf]),
+        dict(X=X, w_ext=np.zeros(3)),
+        dict(X=X, t_min=np.full(8, 50.0), t_max=np.full(8, 40.0)),
+        dict(X=X, t_min=-1.0),
+        dict(X=X, t_ref=np.zeros(7)),
+        dict(X=X, W=np.r_[np.ones(7), -1.0]),
+        dict(X=X, W=np.zeros((8, 8))),
+        dict(X=X, W=np.diag(np.r_[np.ones(7), -1.0])),
+        dict(X=X, W=np.triu(np.ones((8, 8)))),
+        dict(X=X, W=np.ones((3, 3))),
+        dict(X=X, solver="nope"),
+        dict(X=X, A=np.zeros((6, 7))),
+        dict(X=X, A=np.full((6, 8), np.nan)),
+    ]
+    for kw in bad:
+        with pytest.raises(InputError):
+            T.distribute(robot, **kw)
+    with pytest.raises(ValueError, match="t_min > t_max for wire 1"):
+        T.distribute(robot, X, t_min=np.full(8, 50.0), t_max=np.full(8, 40.0))
+    with pytest.raises(InputError, match="valid: osqp, polygon"):
+        T.distribute(robot, X, solver="nope")
+    with pytest.raises(InputError, match="positive definite"):
+        T.distribute(robot, X, W=np.diag(np.r_[np.ones(7), -1.0]))
+    with pytest.raises(InputError, match=r"poses"):
+        T.distribute_many(robot, np.zeros((4, 5)))
+    with pytest.raises(InputError, match="w_ext"):
+        T.distribute_many(robot, np.tile(X, (4, 1)), w_ext=np.zeros((3, 6)))
+    with pytest.raises(InputError, match="pose"):
+        T.TensionSolver(robot).solve(None)
