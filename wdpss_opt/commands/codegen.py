@@ -1,0 +1,55 @@
+"""``wdpss-opt codegen <problem> -o <folder>``: write (and optionally build) the rig's C library."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..codegen import build, generate, pd_function
+from ..codegen.generate import as_robot
+from ..codegen.pd import DEFAULT_KP, DEFAULT_KV
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("codegen", help="generate the C library (model, tension solver, PD step)")
+    p.add_argument("problem", help="geometry TOML file, e.g. problems/wdpss8_paper.toml")
+    p.add_argument("-o", "--output", required=True, help="output folder (created if needed)")
+    p.add_argument(
+        "--kp",
+        type=float,
+        nargs="+",
+        metavar="K",
+        default=list(DEFAULT_KP),
+        help="PD stiffness: 1, 2 (translation N/m, rotation N m/rad) or 6 diagonal "
+        "values, compiled in; default %(default)s",
+    )
+    p.add_argument(
+        "--kv",
+        type=float,
+        nargs="+",
+        metavar="K",
+        default=list(DEFAULT_KV),
+        help="PD damping: 1, 2 (N s/m, N m s/rad) or 6 diagonal values; default %(default)s",
+    )
+    p.add_argument("--no-pd", action="store_true", help="leave the PD step out")
+    p.add_argument("--build", action="store_true", help="also compile it (make, system cc)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = as_robot(args.problem)
+    pd = False if args.no_pd else pd_function(robot, args.kp, args.kv)
+    result = generate(robot, args.output, pd=pd)
+    if args.build:
+        log = build(result.folder)
+        for line in log.warnings:
+            print(line)
+    if not args.quiet:
+        print(f"wrote {len(result.files)} files to {result.folder}: {', '.join(result.files)}")
+        names = ["wdpss_" + f.key for f in result.functions] + ["wdpss_distribute"]
+        if result.pd is not None:
+            names.append("wdpss_pd_step")
+        print("functions: " + ", ".join(names))
+        if args.build:
+            print(f"built {result.folder / 'example'} and {result.folder / 'libwdpss.a'}")
+    return 0
