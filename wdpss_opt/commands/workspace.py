@@ -1,0 +1,83 @@
+"""``wdpss-opt workspace <problem>``: wrench-feasible orientation workspace at the home pose."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+from ..model import Robot
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "workspace",
+        help="roll/pitch/yaw ranges and feasibility maps at the home pose (wind off and on)",
+    )
+    p.add_argument("problem", help="geometry TOML file, e.g. problems/wdpss8_paper.toml")
+    p.add_argument(
+        "--wind",
+        type=float,
+        default=0.0,
+        metavar="V",
+        help="also analyse with wind at V m/s along +x (shipped F-15 aero model)",
+    )
+    p.add_argument("--plot", metavar="FILE", help="write sweeps and maps to FILE (png, pdf, ...)")
+    p.add_argument(
+        "--grid",
+        type=int,
+        default=61,
+        metavar="N",
+        help="points per axis of the 2-D maps over [-90, 90] deg (default 61)",
+    )
+    p.add_argument("--t-min", type=float, default=None, help="override the lower tension limit, N")
+    p.add_argument("--t-max", type=float, default=None, help="override the upper tension limit, N")
+    p.add_argument("--no-maps", action="store_true", help="single-axis sweeps only")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _problem_path(name: str) -> Path:
+    p = Path(name)
+    if p.exists():
+        return p
+    alt = Path("problems") / f"{name}.toml"
+    return alt if alt.exists() else p
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import workspace as ws
+
+    if args.grid < 2:
+        raise InputError(f"--grid: need at least 2 points per axis, got {args.grid}")
+    if args.wind < 0:
+        raise InputError(f"--wind: wind speed must be >= 0 m/s, got {args.wind}")
+    robot = Robot.from_file(_problem_path(args.problem))
+    progress = (not args.quiet) and sys.stderr.isatty()
+    speeds = [0.0] + ([args.wind] if args.wind > 0 else [])
+    results = []
+    for V in speeds:
+        res = ws.analyse(
+            robot,
+            V,
+            t_min=args.t_min,
+            t_max=args.t_max,
+            sweep_points=max(181, args.grid),
+            map_points=args.grid,
+            maps=not args.no_maps,
+            progress=progress,
+        )
+        results.append(res)
+        print(res.summary())
+    if args.plot:
+        out = Path(args.plot)
+        for res in results:
+            path = (
+                out
+                if res is results[0]
+                else out.with_name(f"{out.stem}_wind{res.wind_speed:g}{out.suffix}")
+            )
+            ws.plot(res, path)
+            print(f"wrote {path}")
+    return 0
