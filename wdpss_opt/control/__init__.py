@@ -1,0 +1,33 @@
+"""Tracking controllers for a WDPSS and the experiments that compare them (``docs/tracking.md``).
+
+One interface (:class:`~wdpss_opt.control.base.Controller`): ``reset(model, reference, dt,
+load=None)`` then ``step(t, X, Xd) -> tau`` once per control period.
+"""
+
+from __future__ import annotations
+
+from .base import Controller, Distributor, gain_matrix, pose_error
+from .paper_pd import (
+    PaperPD,
+    min_norm_nullspace,
+    paper_pd_function,
+    paper_pd_law_function,
+    paper_pd_v_function,
+)
+from .reference import PitchRamp, PlanReference, SetPoint, as_reference
+
+__all__ = [
+    "Controller",
+    "Distributor",
+    "gain_matrix",
+    "pose_error",
+    "PaperPD",
+    "min_norm_nullspace",
+    "paper_pd_function",
+    "paper_pd_law_function",
+    "paper_pd_v_function",
+    "PitchRamp",
+    "PlanReference",
+    "SetPoint",
+    "as_reference",
+]

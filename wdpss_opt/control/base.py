@@ -1,0 +1,298 @@
+"""The controller interface, gains, pose errors and the tension distribution used by controllers.
+
+Every controller follows one protocol::
+
+    ctrl.reset(model, reference, dt, load=None)   # model: the controller's Robot
+    tau = ctrl.step(t, X, Xd)                     # measured pose / Euler rates -> actuator forces
+    ctrl.status                                   # "ok" or why the last step was degraded
+
+``tau`` (N, one per wire) reels the wire in: ``M l_ddot + B l_dot = t - tau`` (DESIGN.md). The
+load is ``load(t, X) -> (6,)``, the external wrench (fixed frame, about the reference point) the
+controller believes acts besides gravity, e.g. the aero model's at the tunnel speed.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InputError
+from ..model import Robot
+from ..sim import FastFunction, so3_log, twist_model
+
+__all__ = ["Controller", "gain_matrix", "pose_error", "twist_reference", "Distributor"]
+
+
+def gain_matrix(name: str, k: Any) -> np.ndarray:
+    """A 6x6 gain from a scalar, two values (translation, rotation), six values or a matrix."""
+    a = np.asarray(k, dtype=float)
+    if a.ndim == 0:
+        a = np.full(6, float(a))
+    elif a.shape == (2,):
+        a = np.repeat(a, 3)
+    if a.shape == (6,):
+        a = np.diag(a)
+    if a.shape != (6, 6) or not np.all(np.isfinite(a)):
+        raise InputError(f"{name}: expected a scalar, 2 or 6 values or a 6x6 matrix, got {k!r}")
+    if np.any(np.linalg.eigvalsh(0.5 * (a + a.T)) < 0):
+        raise InputError(f"{name}: gain must be positive semi-definite, got {k!r}")
+    return a
+
+
+def wrap_angles(d: np.ndarray) -> np.ndarray:
+    """Angle differences wrapped to (-pi, pi]."""
+    return (np.asarray(d) + np.pi) % (2 * np.pi) - np.pi
+
+
+def euler_rate_map(att: np.ndarray) -> np.ndarray:
+    cp, sp_ = math.cos(att[1]), math.sin(att[1])
+    cy, sy = math.cos(att[2]), math.sin(att[2])
+    return np.array([[cp * cy, -sy, 0.0], [cp * sy, cy, 0.0], [-sp_, 0.0, 1.0]])
+
+
+def euler_rate_map_dot(att: np.ndarray, attd: np.ndarray) -> np.ndarray:
+    """Time derivative of E(att) along the angle rates attd."""
+    cp, sp_ = math.cos(att[1]), math.sin(att[1])
+    cy, sy = math.cos(att[2]), math.sin(att[2])
+    dEp = np.array([[-sp_ * cy, 0, 0], [-sp_ * sy, 0, 0], [-cp, 0, 0]])
+    dEy = np.array([[-cp * sy, -cy, 0], [cp * cy, -sy, 0], [0, 0, 0]])
+    return attd[1] * dEp + attd[2] * dEy
+
+
+def rotation(att: np.ndarray) -> np.ndarray:
+    cr, sr = math.cos(att[0]), math.sin(att[0])
+    cp, sp_ = math.cos(att[1]), math.sin(att[1])
+    cy, sy = math.cos(att[2]), math.sin(att[2])
+    return np.array(
+        [
+            [cp * cy, cy * sp_ * sr - sy * cr, sy * sr + cy * sp_ * cr],
+            [cp * sy, cy * cr + sr * sp_ * sy, sp_ * sy * cr - cy * sr],
+            [-sp_, sr * cp, cp * cr],
+        ]
+    )
+
+
+def twist_reference(X, Xd, Xdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(R, twist (v, omega), twist acceleration (a_O, omega_dot)) of an Euler-angle reference."""
+    att, attd, attdd = X[3:], Xd[3:], Xdd[3:]
+    E = euler_rate_map(att)
+    om = E @ attd
+    omd = E @ attdd + euler_rate_map_dot(att, attd) @ attd
+    return rotation(att), np.r_[Xd[:3], om], np.r_[Xdd[:3], omd]
+
+
+def pose_error(X_ref: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """(p_ref - p, log(R_ref R^T)): position error and the fixed-frame rotation vector (rad)."""
+    return np.r_[X_ref[:3] - X[:3], so3_log(rotation(X_ref[3:]) @ rotation(X[3:]).T)]
+
+
+class Controller:
+    """Base class: stores the model, reference, period and load; subclasses define ``_step``."""
+
+    name = "controller"
+
+    def __init__(self) -> None:
+        self.status = "ok"
+        self.model: Robot | None = None
+        self.reference: Any = None
+        self.dt = 0.0
+        self.load = None
+
+    def reset(self, model: Robot, reference: Any, dt: float, load: Any = None) -> None:
+        if not isinstance(model, Robot):
+            raise InputError(f"{self.name}.reset: model must be a Robot, got {type(model)}")
+        if not (dt > 0 and math.isfinite(dt)):
+            raise InputError(f"{self.name}.reset: dt must be positive, got {dt}")
+        self.model, self.reference, self.dt, self.load = model, reference, float(dt), load
+        self.status = "ok"
+        self._setup()
+
+    def _setup(self) -> None:  # pragma: no cover - overridden
+        pass
+
+    def _load(self, t: float, X: np.ndarray) -> np.ndarray:
+        return np.zeros(6) if self.load is None else np.asarray(self.load(t, X), dtype=float)
+
+    def step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+        if self.model is None:
+            raise InputError(f"{self.name}.step called before reset")
+        return self._step(float(t), np.asarray(X, dtype=float), np.asarray(Xd, dtype=float))
+
+    def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class Distributor:
+    """Tensions ``t`` with ``A t = w`` and ``t_min <= t <= t_max``, nearest to ``t_ref``.
+
+    ``backend="osqp"`` (default): one lean OSQP instance (the QP of ``wdpss_opt.tension``:
+    ``min 1/2 |t - t_ref|^2``, constraints ``[A; I]`` on a fixed sparsity pattern, updated and
+    warm-started per call, polished); the answer is accepted only if OSQP's polish succeeded,
+    every tension is within its limits (to 1e-9 N, then clipped) and the wrench residual is below
+    1e-6. About 50 us per call on the paper rig. ``backend="tension-solver"`` uses
+    :class:`wdpss_opt.tension.TensionSolver` (same QP, with an exact active-set re-check of every
+    answer, about 5x slower). ``solve`` returns ``(t, ok, message)``; when not ok, t is the
+    solver's best point clipped to the limits, and the caller records the status.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        t_ref: np.ndarray | None = None,
+        margin: float = 0.0,
+        backend: str = "osqp",
+    ) -> None:
+        self.robot = robot
+        self.n = n = robot.n_wires
+        self.lo = np.asarray(robot.tension_min, dtype=float) + margin
+        self.hi = np.asarray(robot.tension_max, dtype=float) - margin
+        if np.any(self.lo >= self.hi):
+            raise InputError(f"Distributor: margin {margin} N leaves no room between the limits")
+        self.t_ref = 0.5 * (self.lo + self.hi) if t_ref is None else np.asarray(t_ref, float)
+        if self.t_ref.shape != (n,):
+            raise InputError(f"Distributor: t_ref must have shape ({n},), got {self.t_ref.shape}")
+        if backend == "tension-solver":
+            from ..tension import TensionSolver
+
+            self._ext = TensionSolver(
+                robot, t_ref=self.t_ref, t_min=self.lo, t_max=self.hi, include_gravity=False
+            )
+        elif backend == "osqp":
+            self._ext = None
+            self._setup_osqp(n)
+        else:
+            raise InputError(
+                f"Distributor: backend must be 'osqp' or 'tension-solver', got {backend!r}"
+            )
+        self.backend = backend
+
+    def _setup_osqp(self, n: int) -> None:
+        import osqp
+
+        P = sp.eye(n, format="csc")
+        A = sp.vstack([sp.csc_matrix(np.ones((6, n))), sp.eye(n)], format="csc")
+        # CSC of [dense 6 x n; I]: column j holds rows 0..5 then row 6 + j.
+        self._dense_pos = np.array([j * 7 + i for j in range(n) for i in range(6)])
+        self._Ax = A.data.copy()
+        self._l = np.r_[np.zeros(6), self.lo]
+        self._u = np.r_[np.zeros(6), self.hi]
+        self._osqp = osqp.OSQP()
+        self._osqp.setup(
+            P,
+            -self.t_ref,
+            A,
+            self._l.copy(),
+            self._u.copy(),
+            verbose=False,
+            polishing=True,
+            eps_abs=1e-6,
+            eps_rel=1e-6,
+            max_iter=4000,
+            warm_starting=True,
+            polish_refine_iter=3,
+        )
+
+    def solve(self, X: np.ndarray, w: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, bool, str]:
+        """Tensions for the wire wrench w (6,) with structure matrix A (6, n) at pose X."""
+        if self._ext is not None:
+            res = self._ext.solve(X, w_ext=-np.asarray(w), A=A)
+            t = np.asarray(res.tensions, dtype=float)
+            if res.ok:
+                return t, True, "ok"
+            return np.clip(np.nan_to_num(t, nan=0.0), self.lo, self.hi), False, str(res.message)
+        self._Ax[self._dense_pos] = A.ravel(order="F")
+        self._l[:6] = w
+        self._u[:6] = w
+        self._osqp.update(Ax=self._Ax, l=self._l, u=self._u)
+        r = self._osqp.solve(raise_error=False)
+        t = np.asarray(r.x, dtype=float)
+        if not np.all(np.isfinite(t)):
+            return np.clip(self.t_ref, self.lo, self.hi), False, (f"tension QP: {r.info.status}")
+        t = (
+            np.clip(t, self.lo, self.hi)
+            if np.all(t >= self.lo - 1e-9) and np.all(t <= self.hi + 1e-9)
+            else t
+        )
+        resid = float(np.abs(A @ t - w).max())
+        inside = bool(np.all(t >= self.lo) and np.all(t <= self.hi))
+        if r.info.status_val in (1, 2) and inside and resid < 1e-6:
+            return t, True, "ok"
+        return (
+            np.clip(t, self.lo, self.hi),
+            False,
+            (
+                f"tension QP: {r.info.status} (polish {r.info.status_polish}), "
+                f"wrench residual {resid:.2e} N"
+            ),
+        )
+
+
+def inverse_twist(robot: Robot) -> FastFunction:
+    """Fast handle on the twist-form inverse dynamics of :func:`wdpss_opt.sim.twist_model`."""
+    return FastFunction(twist_model(robot).inverse)
+
+
+_LAW_CACHE: weakref.WeakKeyDictionary[Robot, dict[str, ca.Function]] = weakref.WeakKeyDictionary()
+
+
+def _so3_log_sym(R):
+    """Rotation vector of R (|w| < pi), CasADi; exact series near the identity."""
+    c = ca.fmin(ca.fmax(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+    th = ca.acos(c)
+    small = th < 1e-4
+    factor = ca.if_else(small, 1.0 + th**2 / 6.0, th / (ca.sin(th) + small))
+    vee = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
+    return factor * vee
+
+
+def law_functions(robot: Robot) -> dict[str, ca.Function]:
+    """CasADi Functions shared by the SO(3) controllers, built once per robot (cached).
+
+    * ``pd_terms(X, Xd, X_ref, Xd_ref, Xdd_ref) -> (e, e_dot, nud_ref, A, w_grav)``: pose error
+      ``(p_ref - p, log(R_ref R^T))``, twist error ``nu_ref - nu``, reference twist acceleration,
+      structure matrix (column-major) and gravity wrench at X.
+    * ``ctc_terms(X, Xd, X_ref, Xd_ref, Xdd_ref, w_load, Kp, Kv) -> (w_wires, f_act, A)``: the
+      computed-torque wire wrench and actuator inertia/damping forces for
+      ``a = nud_ref + Kv e_dot + Kp e``.
+    """
+    fns = _LAW_CACHE.get(robot)
+    if fns is not None:
+        return fns
+    X, Xd, Xr, Xdr, Xddr = (ca.SX.sym(s, 6) for s in ("X", "Xd", "X_ref", "Xd_ref", "Xdd_ref"))
+    w_load = ca.SX.sym("w_load", 6)
+    Kp, Kv = ca.SX.sym("Kp", 6, 6), ca.SX.sym("Kv", 6, 6)
+    f = robot.functions
+    R, Rr = f["rotation"](X), f["rotation"](Xr)
+    E, Er = f["euler_rate_map"](X), f["euler_rate_map"](Xr)
+    om = ca.mtimes(E, Xd[3:])
+    om_r = ca.mtimes(Er, Xdr[3:])
+    omd_r = ca.mtimes(Er, Xddr[3:]) + ca.jtimes(om_r, Xr[3:], Xdr[3:])
+    e = ca.vertcat(Xr[:3] - X[:3], _so3_log_sym(ca.mtimes(Rr, R.T)))
+    edot = ca.vertcat(Xdr[:3] - Xd[:3], om_r - om)
+    nud_r = ca.vertcat(Xddr[:3], omd_r)
+    A = f["structure_matrix"](X)
+    wg = f["gravity_wrench"](X)
+    pd_terms = ca.Function(
+        "pd_terms",
+        [X, Xd, Xr, Xdr, Xddr],
+        [ca.densify(v) for v in (e, edot, nud_r, A, wg)],
+        ["X", "Xd", "X_ref", "Xd_ref", "Xdd_ref"],
+        ["e", "e_dot", "nud_ref", "A", "w_grav"],
+    )
+    a = nud_r + ca.mtimes(Kv, edot) + ca.mtimes(Kp, e)
+    w_wires, f_act = twist_model(robot).inverse(X[:3], ca.reshape(R, 9, 1), Xd[:3], om, a, w_load)
+    ctc_terms = ca.Function(
+        "ctc_terms",
+        [X, Xd, Xr, Xdr, Xddr, w_load, Kp, Kv],
+        [ca.densify(w_wires), ca.densify(f_act), ca.densify(A)],
+        ["X", "Xd", "X_ref", "Xd_ref", "Xdd_ref", "w_load", "Kp", "Kv"],
+        ["w_wires", "f_act", "A"],
+    )
+    fns = {"pd_terms": pd_terms, "ctc_terms": ctc_terms}
+    _LAW_CACHE[robot] = fns
+    return fns

@@ -1,0 +1,119 @@
+"""Computed torque (inverse dynamics + PD on SO(3) + OSQP distribution) and pure feed-forward.
+
+Computed torque, in the singularity-free twist form of :class:`wdpss_opt.sim.TwistModel`:
+
+    a_des = nud_ref + K_v (nu_ref - nu) + K_P (p_ref - p, log(R_ref R^T))
+    (w_wires, f_act) = inverse(p, R, v, omega, a_des, w_load)       # controller's model
+    t = argmin |t - t_ref|^2  s.t.  A t = w_wires,  t_min <= t <= t_max   (OSQP)
+    tau = t - f_act                                                   # f_act = M l_ddot + B l_dot
+
+so that with a perfect model the closed loop is ``e_ddot + K_v e_dot + K_P e = 0`` per axis, and the
+plant tension equals t (within its limits). ``nu = (v, omega)`` is the twist of the reference
+point, ``nud_ref`` the reference twist acceleration, K_P in 1/s^2 and K_v in 1/s (acceleration
+gains, natural frequency ``sqrt(K_P)``). The feed-forward is the planner's trajectory (its X, Xd,
+Xdd) through the inverse dynamics.
+
+:class:`FeedForward` replays the reference's actuator forces (a planner Plan's tau), or with a
+reference that has none, the inverse dynamics of the reference alone, with no feedback at all.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..sim import FastFunction
+from .base import (
+    Controller,
+    Distributor,
+    gain_matrix,
+    inverse_twist,
+    law_functions,
+    twist_reference,
+)
+
+__all__ = ["ComputedTorque", "FeedForward", "reference_actuation"]
+
+
+class ComputedTorque(Controller):
+    """Computed-torque control with OSQP tension distribution (see module docstring).
+
+    Args:
+        wn: natural frequency (rad/s), scalar or (translation, rotation); zeta: damping ratio.
+        kp, kv: explicit acceleration gains instead of (wn, zeta).
+        t_ref: preferred tensions (default: middle of the limits).
+        margin: N kept inside the tension limits in the distribution (covers the change of the
+            tension within a control period under the zero-order hold).
+        backend: "osqp" (lean OSQP) or "tension-solver" (see :class:`Distributor`).
+    """
+
+    name = "ctc"
+
+    def __init__(
+        self,
+        wn: Any = (20.0, 20.0),
+        zeta: float = 1.0,
+        kp: Any = None,
+        kv: Any = None,
+        t_ref: np.ndarray | None = None,
+        margin: float = 0.5,
+        backend: str = "osqp",
+    ) -> None:
+        super().__init__()
+        w = np.broadcast_to(np.asarray(wn, dtype=float), (2,))
+        self.Kp = gain_matrix("kp", np.repeat(w**2, 3) if kp is None else kp)
+        self.Kv = gain_matrix("kv", np.repeat(2 * zeta * w, 3) if kv is None else kv)
+        self.t_ref = t_ref
+        self.margin = float(margin)
+        self.backend = backend
+
+    def _setup(self) -> None:
+        m = self.model
+        self._dist = Distributor(m, t_ref=self.t_ref, margin=self.margin, backend=self.backend)
+        self._terms = FastFunction(law_functions(m)["ctc_terms"])
+        self._n = m.n_wires
+
+    def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+        Xr, Xdr, Xddr, _ = self.reference.sample(t)
+        w_wires, f_act, Af = self._terms(X, Xd, Xr, Xdr, Xddr, self._load(t, X), self.Kp, self.Kv)
+        tens, ok, msg = self._dist.solve(X, w_wires, Af.reshape(6, self._n, order="F"))
+        self.status = "ok" if ok else msg
+        return tens - f_act
+
+
+def reference_actuation(
+    model, reference, t: float, dist: Distributor, inv: FastFunction, A_fn: FastFunction, load=None
+) -> tuple[np.ndarray, bool]:
+    """Actuator forces realising the reference at time t: its tau if it has one, else ID + QP."""
+    Xr, Xdr, Xddr, tau = reference.sample(t)
+    if tau is not None:
+        return np.asarray(tau, dtype=float), True
+    R, nu_r, nud_r = twist_reference(Xr, Xdr, Xddr)
+    w_load = np.zeros(6) if load is None else np.asarray(load(t, Xr), dtype=float)
+    w_wires, f_act = inv(Xr[:3], R.T.ravel(), nu_r[:3], nu_r[3:], nud_r, w_load)
+    A = A_fn(Xr)[0].reshape(6, model.n_wires, order="F")
+    tens, ok, _ = dist.solve(Xr, w_wires.copy(), A)
+    return tens - f_act, ok
+
+
+class FeedForward(Controller):
+    """No feedback: the reference's actuator forces, sampled at the middle of each period.
+
+    Sampling at ``t + dt/2`` makes the zero-order hold a midpoint rule (error O(dt^2)).
+    """
+
+    name = "feed-forward"
+
+    def _setup(self) -> None:
+        m = self.model
+        self._dist = Distributor(m)
+        self._inv = inverse_twist(m)
+        self._A = FastFunction(m.functions["structure_matrix"])
+
+    def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+        tau, ok = reference_actuation(
+            self.model, self.reference, t + 0.5 * self.dt, self._dist, self._inv, self._A, self.load
+        )
+        self.status = "ok" if ok else "tension-infeasible"
+        return tau
