@@ -156,6 +156,10 @@ class _Spec:
     W_diag: bool
     include_gravity: bool
 
+    @property
+    def W_vec(self) -> np.ndarray:
+        return np.diagonal(self.W)
+
 
 def _vec(name: str, value, n: int) -> np.ndarray:
     a = np.asarray(value, dtype=float)
@@ -283,12 +287,38 @@ def _margin(spec: _Spec, t: np.ndarray) -> float:
     return float(np.min(np.minimum(t - spec.t_min, spec.t_max - t)))
 
 
+def _kkt_diag(spec: _Spec, A, b, lo, hi):
+    """:func:`_kkt_free` for diagonal W through the 6 x 6 Schur complement (fast path)."""
+    w = spec.W_vec
+    t = np.where(lo, spec.t_min, np.where(hi, spec.t_max, spec.t_ref))
+    free = ~(lo | hi)
+    Af = A * free  # fixed columns zeroed
+    D = free / w
+    S = (Af * D) @ Af.T
+    try:
+        y = np.linalg.solve(S, b - A @ t)
+    except np.linalg.LinAlgError:
+        return None
+    t = t + D * (A.T @ y)
+    g = w * (t - spec.t_ref) - A.T @ y
+    g[free] = 0.0
+    return t, g
+
+
 def _kkt_free(spec: _Spec, A, b, lo, hi):
     """Exact QP optimum with the wires in ``lo`` / ``hi`` fixed at their limits.
 
     Returns (t, bound multipliers g) with ``g_i = [W (t - t_ref) + A^T nu]_i`` (zero on free
     wires, >= 0 required on lower-bound wires, <= 0 on upper-bound wires), or None.
     """
+    if spec.W_diag and np.count_nonzero(~(lo | hi)) >= 6:
+        out = _kkt_diag(spec, A, b, lo, hi)
+        if (
+            out is not None
+            and np.all(np.isfinite(out[0]))
+            and np.abs(A @ out[0] - b).max() <= 1e-10 * (1.0 + np.abs(b).max())
+        ):
+            return out
     fixed = lo | hi
     free = ~fixed
     t = np.where(lo, spec.t_min, np.where(hi, spec.t_max, 0.0))
@@ -372,8 +402,8 @@ def _polish_active_set(spec: _Spec, A, b, t0, max_rounds: int | None = None):
             i = int(np.argmax(bad))
             lo[i] = hi[i] = False
             continue
-        t = np.clip(t, spec.t_min, spec.t_max)
-        if np.max(np.abs(A @ t - b)) <= RESIDUAL_TOL:
+        t = np.minimum(np.maximum(t, spec.t_min), spec.t_max)
+        if np.abs(A @ t - b).max() <= RESIDUAL_TOL:
             return t
         return None
     return None
@@ -518,6 +548,7 @@ class _OsqpBackend:
         self._q = -spec.W @ spec.t_ref
         self._P = sp.triu(sp.csc_matrix(spec.W), format="csc")
         self._solver = None
+        self.last_run_time = 0.0
 
     def _setup(self) -> None:
         import osqp
@@ -540,6 +571,7 @@ class _OsqpBackend:
         else:
             self._solver.update(Ax=self._Ax, l=self._l, u=self._u)
         res = self._solver.solve(raise_error=False)
+        self.last_run_time = float(res.info.run_time)
         sv = res.info.status_val
         iters = int(res.info.iter)
         import osqp
@@ -628,35 +660,37 @@ def _null_spaces(A: np.ndarray, b: np.ndarray, tref: np.ndarray):
     """Orthonormal null-space bases (N, n, 2), particular solutions (N, n), rank-6 flag (N,).
 
     Normal equations ``M = (A A^T)^-1 A`` (one batched 6 x 6 solve: pinv(A) = M^T, null-space
-    projector ``I - M^T A``, two columns orthonormalised), checked by ``A M^T = I``; poses where
-    that check fails (A near rank loss) go through the SVD.
+    projector ``I - M^T A``, two columns orthonormalised, one refinement step for ``t_p``);
+    poses where ``M`` grows large (A near rank loss) go through the SVD.
     """
     N, _, n = A.shape
     Nb = np.empty((N, n, 2))
     tp = np.empty((N, n))
     use_svd = np.ones(N, dtype=bool)
-    AAt = np.einsum("kij,klj->kil", A, A)
+    AAt = A @ A.transpose(0, 2, 1)
     try:
         M = np.linalg.solve(AAt, A)
-        err = np.abs(np.einsum("kij,klj->kil", A, M) - np.eye(6)).max(axis=(1, 2))
+        # growth ~ cond(A): beyond 1e6 the normal equations lose too many digits. (Every
+        # result is re-checked against the limits and the wrench before it is reported.)
         growth = np.abs(M).max(axis=(1, 2)) * np.abs(A).max(axis=(1, 2))
-        good = np.isfinite(err) & (err < 1e-9) & (growth < 1e6)
+        good = np.isfinite(growth) & (growth < 1e6)
     except np.linalg.LinAlgError:
         good = np.zeros(N, dtype=bool)
     if good.any():
         Ag, Mg = A[good], M[good]
+        MgT = Mg.transpose(0, 2, 1)
         r = b[good] - Ag @ tref
-        t = tref + np.einsum("kij,ki->kj", Mg, r)
-        t += np.einsum("kij,ki->kj", Mg, b[good] - np.einsum("kij,kj->ki", Ag, t))
+        t = tref + (MgT @ r[:, :, None])[:, :, 0]
+        t += (MgT @ (b[good] - (Ag @ t[:, :, None])[:, :, 0])[:, :, None])[:, :, 0]
         tp[good] = t
-        Pn = np.eye(n) - np.einsum("kji,kjl->kil", Mg, Ag)  # (K, n, n), columns span null(A)
-        cn = np.einsum("kij,kij->kj", Pn, Pn)
+        Pn = np.eye(n) - MgT @ Ag  # (K, n, n), columns span null(A)
+        cn = np.sum(Pn * Pn, axis=1)
         K = Pn.shape[0]
         j1 = np.argmax(cn, axis=1)
         v1 = Pn[np.arange(K), :, j1]
         v1 /= np.linalg.norm(v1, axis=1, keepdims=True)
-        rest = Pn - v1[:, :, None] * np.einsum("ki,kij->kj", v1, Pn)[:, None, :]
-        j2 = np.argmax(np.einsum("kij,kij->kj", rest, rest), axis=1)
+        rest = Pn - v1[:, :, None] * (v1[:, None, :] @ Pn)
+        j2 = np.argmax(np.sum(rest * rest, axis=1), axis=1)
         v2 = rest[np.arange(K), :, j2]
         v2 -= v1 * np.sum(v1 * v2, axis=1, keepdims=True)
         v2 /= np.linalg.norm(v2, axis=1, keepdims=True)
@@ -680,9 +714,9 @@ def _polygon_solve(spec: _Spec, A: np.ndarray, b: np.ndarray):
     N = A.shape[0]
     Nb, tp, rank6 = _null_spaces(A, b, spec.t_ref)
     W = spec.W
-    WN = np.einsum("ij,kjl->kil", W, Nb) if not spec.W_diag else np.diag(W)[None, :, None] * Nb
-    Q = np.einsum("kil,kim->klm", Nb, WN)
-    c = np.einsum("kil,ki->kl", WN, tp - spec.t_ref)
+    WN = W @ Nb if not spec.W_diag else np.diag(W)[None, :, None] * Nb
+    Q = Nb.transpose(0, 2, 1) @ WN
+    c = (WN.transpose(0, 2, 1) @ (tp - spec.t_ref)[:, :, None])[:, :, 0]
     # Cholesky Q = L L^T (2 x 2, closed form); mu = L^T lambda makes the metric Euclidean.
     l11 = np.sqrt(Q[:, 0, 0])
     l21 = Q[:, 1, 0] / l11
@@ -711,7 +745,7 @@ def _polygon_solve(spec: _Spec, A: np.ndarray, b: np.ndarray):
     hi = (spec.t_max - tp) / safe
     span = np.maximum(spec.t_max - spec.t_min, 1.0)
     tol = 1e-9 * span / safe  # 1e-9 N-scale tolerance in mu units
-    p0 = np.einsum("kic,kc->ki", nu, mu0)
+    p0 = (nu @ mu0[:, :, None])[:, :, 0]
     fixed_bad = np.any(
         tiny & ((tp < spec.t_min - 1e-9 * span) | (tp > spec.t_max + 1e-9 * span)), axis=1
     )
@@ -731,7 +765,7 @@ def _polygon_solve(spec: _Spec, A: np.ndarray, b: np.ndarray):
     # Edges: project mu0 onto the violated side of each slab.
     target = np.where(p0 > hi, hi, np.where(p0 < lo, lo, np.nan))
     step = target - p0  # (N, n)
-    gram = np.einsum("kic,kjc->kij", nu, nu)
+    gram = nu @ nu.transpose(0, 2, 1)
     proj_e = p0[:, None, :] + step[:, :, None] * gram  # [k, i, j] = nu_j . (mu0 + step_i nu_i)
     ok_e = feasible(proj_e) & np.isfinite(step) & ~fixed_bad[:, None] & ~ok0[:, None]
     dist_e = np.where(ok_e, step * step, np.inf)
@@ -802,7 +836,7 @@ def _polygon_batch(spec: _Spec, A: np.ndarray, b: np.ndarray, poses):
     t, found, rank6 = _polygon_solve(spec, A, b)
     tensions = np.clip(t, spec.t_min, spec.t_max)
     clip_err = np.max(np.abs(t - tensions), axis=1)
-    resid = np.max(np.abs(np.einsum("kij,kj->ki", A, tensions) - b), axis=1)
+    resid = np.max(np.abs((A @ tensions[:, :, None])[:, :, 0] - b), axis=1)
     good = found & (clip_err <= 1e-7) & (resid <= RESIDUAL_TOL)
     status = np.full(N, Status.SOLVED.value, dtype=object)
     margin = np.min(np.minimum(tensions - spec.t_min, spec.t_max - tensions), axis=1)
