@@ -12,8 +12,10 @@
  * { lambda : lo <= s0 + Q2 lambda <= hi } nearest to the origin. It is the origin when that is
  * feasible; otherwise it lies on an edge, i.e. on one of the 2n lines where a bound is active,
  * at the point of that line's feasible interval nearest to the origin's projection. Checking the
- * origin and all 2n lines (each against the other n - 1 wires) is exact and costs O(n^2) flops.
- * An empty set of candidates proves the polygon empty: the pose is infeasible.
+ * origin and the 2n lines (each against the other n - 1 wires) is exact and costs O(n^2) flops;
+ * the lines are visited by increasing distance to the origin, so the search stops at the first
+ * line that cannot beat the best point found (usually after one or two lines). No candidate at
+ * all proves the polygon empty: the pose is infeasible. No iteration, no allocation.
  *
  * This file is copied verbatim by wdpss_opt.codegen; the geometry lives in wdpss.h.
  */
@@ -115,6 +117,61 @@ static int inside(double v, double lo, double hi, double tol)
     return v >= lo - tol && v <= hi + tol;
 }
 
+/* The point nearest to the origin on the line {lambda : s0_j + N_j lambda = c} within the
+ * polygon. Feasible interval of sigma along the line: exact [slo, shi] for the answer, and
+ * widened by the tolerance to decide whether it is empty. Returns 0 if it is empty. */
+static int line_candidate(int j, double c, const double s0[NW], const double N0[NW],
+                          const double N1[NW], const double lo[NW], const double hi[NW],
+                          const double tol[NW], double lam[2])
+{
+    double n0 = N0[j], n1 = N1[j], nn = n0 * n0 + n1 * n1, nrm = sqrt(nn);
+    double l0[2], d[2], sig;
+    double slo = -INFINITY, shi = INFINITY, slo_w = -INFINITY, shi_w = INFINITY;
+    int k;
+    l0[0] = n0 * (c - s0[j]) / nn;
+    l0[1] = n1 * (c - s0[j]) / nn;
+    d[0] = -n1 / nrm;
+    d[1] = n0 / nrm;
+    for (k = 0; k < NW && slo_w <= shi_w; ++k) {
+        double base, slope, inv, a, bb, wid;
+        if (k == j) {
+            continue;
+        }
+        base = s0[k] + N0[k] * l0[0] + N1[k] * l0[1];
+        slope = N0[k] * d[0] + N1[k] * d[1];
+        if (fabs(slope) < 1e-14) {
+            if (!inside(base, lo[k], hi[k], tol[k])) {
+                return 0;
+            }
+            continue;
+        }
+        inv = 1.0 / slope;
+        a = (lo[k] - base) * inv;
+        bb = (hi[k] - base) * inv;
+        wid = tol[k] * fabs(inv);
+        if (a > bb) {
+            double tmp = a;
+            a = bb;
+            bb = tmp;
+        }
+        slo = fmax(slo, a);
+        shi = fmin(shi, bb);
+        slo_w = fmax(slo_w, a - wid);
+        shi_w = fmin(shi_w, bb + wid);
+    }
+    if (!(slo_w <= shi_w)) {
+        return 0;
+    }
+    if (slo <= shi) {
+        sig = slo > 0.0 ? slo : (shi < 0.0 ? shi : 0.0);
+    } else { /* empty only by rounding: a single point */
+        sig = 0.5 * (slo + shi);
+    }
+    lam[0] = l0[0] + sig * d[0];
+    lam[1] = l0[1] + sig * d[1];
+    return 1;
+}
+
 int wdpss_box_qp(const double M[NC * NW], const double b[NC], const double t_min[NW],
                  const double t_max[NW], const double t_ref_in[NW], const double W_in[NW],
                  double t[NW], wdpss_qp_info *info)
@@ -205,62 +262,40 @@ int wdpss_box_qp(const double M[NC * NW], const double b[NC], const double t_min
         found = 1;
         best_val = 0.0;
     }
-    /* Candidates 2..: the nearest feasible point on each line where one bound is active. */
-    for (j = 0; j < NW && !(found && best_val == 0.0); ++j) {
-        double n0 = nsp[0][j], n1 = nsp[1][j], nn = n0 * n0 + n1 * n1, nrm;
-        if (nn < 1e-24) {
-            continue;
-        }
-        nrm = sqrt(nn);
-        for (side = 0; side < 2; ++side) {
-            double c = side == 0 ? lo[j] : hi[j];
-            double l0[2], d[2], sig, val;
-            double slo = -INFINITY, shi = INFINITY, slo_w = -INFINITY, shi_w = INFINITY;
-            if (!isfinite(c)) {
-                continue;
-            }
-            l0[0] = n0 * (c - s0[j]) / nn;
-            l0[1] = n1 * (c - s0[j]) / nn;
-            d[0] = -n1 / nrm;
-            d[1] = n0 / nrm;
-            /* Feasible interval of sigma on this line: exact [slo, shi] for the answer, and
-             * [slo_w, shi_w] widened by the tolerance to decide whether it is empty. */
-            for (k = 0; k < NW && slo_w <= shi_w; ++k) {
-                double base, slope, a, bb;
-                if (k == j) {
-                    continue;
-                }
-                base = s0[k] + nsp[0][k] * l0[0] + nsp[1][k] * l0[1];
-                slope = nsp[0][k] * d[0] + nsp[1][k] * d[1];
-                if (fabs(slope) < 1e-14) {
-                    if (!inside(base, lo[k], hi[k], tol[k])) {
-                        slo_w = INFINITY;
+    /* Candidates 2..: the nearest feasible point on each line where one bound is active, the
+     * lines visited by increasing distance to the origin, which bounds the value of any point
+     * on them from below: the first line at or beyond the best value found ends the search. */
+    if (!found) {
+        double dist[2 * NW];
+        int order[2 * NW], m = 0, q;
+        for (j = 0; j < NW; ++j) {
+            double nn = nsp[0][j] * nsp[0][j] + nsp[1][j] * nsp[1][j];
+            for (side = 0; side < 2 && nn >= 1e-24; ++side) {
+                double c = side == 0 ? lo[j] : hi[j];
+                if (isfinite(c)) {
+                    double dj = (c - s0[j]) * (c - s0[j]) / nn;
+                    for (q = m; q > 0 && dist[q - 1] > dj; --q) { /* insertion sort */
+                        dist[q] = dist[q - 1];
+                        order[q] = order[q - 1];
                     }
-                    continue;
+                    dist[q] = dj;
+                    order[q] = 2 * j + side;
+                    ++m;
                 }
-                a = (lo[k] - base) / slope;
-                bb = (hi[k] - base) / slope;
-                slo = fmax(slo, fmin(a, bb));
-                shi = fmin(shi, fmax(a, bb));
-                a = (lo[k] - tol[k] - base) / slope;
-                bb = (hi[k] + tol[k] - base) / slope;
-                slo_w = fmax(slo_w, fmin(a, bb));
-                shi_w = fmin(shi_w, fmax(a, bb));
             }
-            if (!(slo_w <= shi_w)) {
-                continue;
-            }
-            if (slo <= shi) {
-                sig = slo > 0.0 ? slo : (shi < 0.0 ? shi : 0.0);
-            } else { /* empty only by rounding: a single point */
-                sig = 0.5 * (slo + shi);
-            }
-            val = l0[0] * l0[0] + l0[1] * l0[1] + sig * sig;
-            if (!found || val < best_val) {
-                found = 1;
-                best_val = val;
-                best[0] = l0[0] + sig * d[0];
-                best[1] = l0[1] + sig * d[1];
+        }
+        for (q = 0; q < m && !(found && dist[q] >= best_val); ++q) {
+            double lam[2], val;
+            j = order[q] / 2;
+            double c = order[q] % 2 == 0 ? lo[j] : hi[j];
+            if (line_candidate(j, c, s0, nsp[0], nsp[1], lo, hi, tol, lam)) {
+                val = lam[0] * lam[0] + lam[1] * lam[1];
+                if (!found || val < best_val) {
+                    found = 1;
+                    best_val = val;
+                    best[0] = lam[0];
+                    best[1] = lam[1];
+                }
             }
         }
     }

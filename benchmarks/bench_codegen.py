@@ -1,0 +1,276 @@
+"""Generated C library: nanoseconds per call, beside the Python figures.
+
+Generates the paper rig's C library into a temporary folder, builds it with the system compiler
+(``-O2``), and compiles the timing harness ``bench_codegen.c`` against it. The harness also
+times two alternatives for the tension solve on the same A and b, so that the choice of the
+exact polygon solver is measured, not assumed:
+
+* OSQP's generated code (``codegen(parameters='matrices', compile=False)``, built here with the
+  system compiler): matrix and bound update, then ``osqp_solve``, warm-started;
+* CasADi's ``qrqp`` active-set QP generated as C.
+
+Python rows, same process, same poses: single calls of the CasADi functions, the batched call
+per pose, ``wdpss_opt.tension`` (OSQP warm-started, polygon batched) and the paper's PD step as
+``wdpss_opt.control.PaperPD`` computes it. Aims (issue 6): lengths + structure matrix <= 1 us,
+PD step + tension solve <= 20 us.
+
+    python -m benchmarks.bench_codegen [--quick]
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from benchmarks.common import machine, scaled, timeit
+from wdpss_opt import Robot
+from wdpss_opt.codegen import DEFAULT_KP, DEFAULT_KV, build, generate
+
+ROOT = Path(__file__).resolve().parent.parent
+GEOMETRY = ROOT / "problems" / "wdpss8_paper.toml"
+HARNESS = Path(__file__).resolve().parent / "bench_codegen.c"
+CFLAGS = ["-O2", "-std=c99"]
+
+
+def _records(robot: Robot, n: int) -> np.ndarray:
+    """X, w_ext, Xd, tau, X_ref, Xd_ref per record (38 numbers), in the feasible workspace."""
+    rng = np.random.default_rng(6)
+    X = robot.home + np.hstack(
+        [rng.uniform(-0.1, 0.1, (n, 3)), np.deg2rad(rng.uniform(-30, 30, (n, 3)))]
+    )
+    w = np.hstack([rng.normal(0, 3.0, (n, 3)), rng.normal(0, 0.5, (n, 3))])
+    Xd = rng.normal(0, 0.1, (n, 6))
+    tau = rng.uniform(5, 100, (n, 8))
+    X_ref = X + rng.normal(0, 0.01, (n, 6))
+    Xd_ref = rng.normal(0, 0.1, (n, 6))
+    return np.hstack([X, w, Xd, tau, X_ref, Xd_ref])
+
+
+def _osqp_sources(robot: Robot, folder: Path) -> list[str]:
+    """OSQP's generated tension QP (matrices as parameters); returns compiler arguments."""
+    import osqp
+
+    A = robot.structure_matrix(robot.home)
+    b = -robot.gravity_wrench(robot.home)
+    n = robot.n_wires
+    # fixed pattern, as the harness fills it: per column the 6 rows of A, then the identity
+    indices = np.concatenate([np.r_[np.arange(6), 6 + j] for j in range(n)])
+    values = np.concatenate([np.r_[A[:, j], 1.0] for j in range(n)])
+    Aq = sp.csc_matrix((values, indices, np.arange(0, 7 * n + 1, 7)), shape=(6 + n, n))
+    lo, hi = robot.tension_min, robot.tension_max
+    solver = osqp.OSQP()
+    solver.setup(
+        sp.csc_matrix(np.eye(n)),
+        -0.5 * (lo + hi),
+        Aq,
+        np.r_[b, lo],
+        np.r_[b, hi],
+        verbose=False,
+        eps_abs=1e-7,
+        eps_rel=1e-7,
+        max_iter=10000,
+        warm_starting=True,
+        polishing=False,
+    )
+    solver.codegen(
+        str(folder), parameters="matrices", prefix="tqp_", compile=False, force_rewrite=True
+    )
+    srcs = sorted(str(p) for p in (folder / "src").glob("*.c"))
+    srcs += [str(p) for p in folder.glob("*workspace.c")]
+    return [
+        "-DWITH_OSQP",
+        f"-I{folder}",
+        f"-I{folder / 'inc' / 'public'}",
+        f"-I{folder / 'inc' / 'private'}",
+        *srcs,
+    ]
+
+
+def _qrqp_sources(robot: Robot, folder: Path) -> list[str]:
+    import casadi as ca
+
+    n = robot.n_wires
+    qp = {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(6, n)}
+    opts = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
+    solver = ca.conic("tqp_qrqp", "qrqp", qp, opts)
+    folder.mkdir(parents=True, exist_ok=True)
+    cg = ca.CodeGenerator("tqp_qrqp.c", {"with_header": True})
+    cg.add(solver)
+    cg.generate(str(folder) + "/")
+    return ["-DWITH_QRQP", f"-I{folder}", str(folder / "tqp_qrqp.c")]
+
+
+def _run_harness(robot: Robot, data: np.ndarray, seconds: float) -> tuple[dict, list[str]]:
+    skipped = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        lib = tmp / "wdpss"
+        generate(robot, lib)
+        build(lib, ("libwdpss.a",), cflags="-O2")
+        extra = []
+        for name, fn in (("osqp", _osqp_sources), ("qrqp", _qrqp_sources)):
+            try:
+                extra += fn(robot, tmp / name)
+            except Exception as exc:  # noqa: BLE001 - reported as a skipped case
+                skipped.append(f"{name} generated QP: {exc}")
+        exe = tmp / "bench"
+        cmd = [
+            "cc",
+            *CFLAGS,
+            "-o",
+            str(exe),
+            str(HARNESS),
+            f"-I{lib}",
+            *extra,
+            str(lib / "libwdpss.a"),
+            "-lm",
+        ]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling the harness failed:\n{proc.stderr}")
+        (tmp / "data.bin").write_bytes(np.ascontiguousarray(data).tobytes())
+        out = subprocess.run(
+            [str(exe), str(tmp / "data.bin"), str(seconds)],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    values = {}
+    for line in out.splitlines():
+        key, *nums = line.split()
+        values[key] = [float(x) for x in nums]
+    return values, skipped
+
+
+def _python_rows(robot: Robot, data: np.ndarray, repeats: int) -> dict:
+    from wdpss_opt.control import min_norm_nullspace, paper_pd_function
+    from wdpss_opt.sim import FastFunction
+    from wdpss_opt.tension import TensionSolver, distribute_many
+
+    n = len(data)
+    X, w = data[:, :6], data[:, 6:12]
+    Xd, tau, X_ref, Xd_ref = data[:, 12:18], data[:, 18:26], data[:, 26:32], data[:, 32:38]
+    f_ls = robot.functions["lengths_and_structure"]
+    f_fd = robot.functions["forward_dynamics"]
+    fast_ls = FastFunction(f_ls)
+    ts = TensionSolver(robot, solver="osqp")
+    pd = FastFunction(paper_pd_function(robot, DEFAULT_KP, DEFAULT_KV, with_load=True))
+    lo, hi = robot.tension_min, robot.tension_max
+    zero = np.zeros(6)
+
+    def pd_step(k):
+        tau0, t_pred, JTf = pd(X[k], Xd[k], X_ref[k], Xd_ref[k], zero)
+        N = np.linalg.svd(JTf.reshape(6, 8, order="F"))[2][6:].T
+        return tau0 + min_norm_nullspace(N, lo - t_pred, hi - t_pred)[0]
+
+    cases = {
+        "Python lengths + A, Function call": lambda: [f_ls(x) for x in X],
+        "Python lengths + A, FastFunction": lambda: [fast_ls(x) for x in X],
+        "Python lengths + A, batched map": lambda: robot.call("lengths_and_structure", X),
+        "Python forward dynamics, Function call": lambda: [
+            f_fd(X[k], Xd[k], tau[k], w[k]) for k in range(n)
+        ],
+        "Python tension, OSQP warm-started": lambda: [ts.solve(X[k], w[k]) for k in range(n)],
+        "Python tension, polygon batched": lambda: distribute_many(robot, X, w, solver="polygon"),
+        "Python PD step (PaperPD way)": lambda: [pd_step(k) for k in range(n)],
+    }
+    return {name: scaled(timeit(fn, repeats), n / 1e9) for name, fn in cases.items()}
+
+
+_C_ROWS = {
+    "lengths_and_structure": "C lengths + A",
+    "lengths": "C lengths",
+    "forward_dynamics": "C forward dynamics",
+    "box_qp": "C tension, polygon (A, b given)",
+    "distribute": "C tension, distribute (A, gravity, polygon)",
+    "osqp": "C tension, OSQP generated (A, b given)",
+    "qrqp": "C tension, CasADi qrqp generated (A, b given)",
+    "pd_law": "C PD law, CasADi part",
+    "pd_step": "C PD step (law + exact v)",
+}
+
+
+def run(quick: bool = False) -> dict:
+    robot = Robot.from_file(GEOMETRY)
+    n = 200 if quick else 1000
+    data = _records(robot, n)
+    values, skipped = _run_harness(robot, data, 0.02 if quick else 0.2)
+    rows = {}
+    for key, label in _C_ROWS.items():
+        if key + "_ns" in values:
+            med, lo, hi = values[key + "_ns"]
+            rows[label] = {"median": med, "min": lo, "max": hi, "repeats": 3}
+    rows.update(_python_rows(robot, data, 2 if quick else 5))
+    baseline = "Python PD step (PaperPD way)"
+    for r in rows.values():
+        r["ratio_to_baseline"] = rows[baseline]["median"] / r["median"]
+    ls = rows["C lengths + A"]["median"] / 1e3
+    step = (
+        rows["C PD step (law + exact v)"]["median"]
+        + rows["C tension, distribute (A, gravity, polygon)"]["median"]
+    ) / 1e3
+    accuracy = {
+        k: values[k][0]
+        for k in ("osqp_maxdiff", "osqp_fail", "qrqp_maxdiff", "qrqp_fail")
+        if k in values
+    }
+    return {
+        "name": "codegen",
+        "title": f"Generated C library vs Python, paper rig, {n} poses",
+        "machine": machine(),
+        "unit": "ns per call",
+        "rows": rows,
+        "baseline": baseline,
+        "aims": {
+            "C lengths + structure matrix <= 1 us": {
+                "target": 1.0,
+                "value": ls,
+                "met": bool(ls <= 1.0),
+            },
+            "C PD step + tension solve <= 20 us": {
+                "target": 20.0,
+                "value": step,
+                "met": bool(step <= 20.0),
+            },
+        },
+        "extra": {
+            "feasible_records": values.get("feasible", [0])[0],
+            "alternatives_vs_polygon_N": accuracy,
+            "speedup_vs_python": {
+                "lengths + A (FastFunction)": rows["Python lengths + A, FastFunction"]["median"]
+                / rows["C lengths + A"]["median"],
+                "tension (OSQP warm)": rows["Python tension, OSQP warm-started"]["median"]
+                / rows["C tension, distribute (A, gravity, polygon)"]["median"],
+                "PD step": rows[baseline]["median"] / rows["C PD step (law + exact v)"]["median"],
+            },
+            "cflags": " ".join(CFLAGS),
+        },
+        "skipped": skipped,
+    }
+
+
+def main(argv: list[str]) -> None:
+    res = run(quick="--quick" in argv)
+    m = res["machine"]
+    print(f"{res['title']} ({m['cpu']}, {m['cores']} cores)")
+    print(f"{'':<52}{'median ns':>12}{'min':>12}{'max':>12}")
+    for name, r in res["rows"].items():
+        print(f"{name:<52}{r['median']:>12.1f}{r['min']:>12.1f}{r['max']:>12.1f}")
+    for name, aim in res["aims"].items():
+        print(f"aim {name}: {aim['value']:.3f} us, {'met' if aim['met'] else 'NOT met'}")
+    print("alternatives vs the exact polygon solver:", res["extra"]["alternatives_vs_polygon_N"])
+    print(
+        "speed-up of C over Python:",
+        {k: round(v, 1) for k, v in res["extra"]["speedup_vs_python"].items()},
+    )
+    for case in res["skipped"]:
+        print("skipped:", case)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
