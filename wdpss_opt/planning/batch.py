@@ -32,12 +32,17 @@ def to_scenario(problem: Scenario | str | Path | dict) -> Scenario:
     raise InputError(f"plan: expected a Scenario, a path or a dict, got {type(problem).__name__}")
 
 
-def planner_for(sc: Scenario, intervals: int | None = None, solver: str | None = None) -> Planner:
+def planner_for(
+    sc: Scenario,
+    intervals: int | None = None,
+    solver: str | None = None,
+    compile: bool | None = None,
+) -> Planner:
     """This process's Planner for the scenario's shape (built on first use)."""
-    key = (id(sc.robot), layout(sc, intervals).key, solver or sc.solver.name)
+    key = (id(sc.robot), layout(sc, intervals).key, solver or sc.solver.name, compile)
     pl = _PLANNERS.get(key)
     if pl is None or pl.scenario.robot is not sc.robot:
-        pl = _PLANNERS[key] = Planner(sc, intervals, solver)
+        pl = _PLANNERS[key] = Planner(sc, intervals, solver, compile)
     return pl
 
 
@@ -47,11 +52,17 @@ def plan(
     intervals: int | None = None,
     solver: str | None = None,
     warm: bool = False,
+    compile: bool | None = None,
 ) -> Plan:
-    """Plan one sweep. ``warm=True`` starts from this process's last solution of the same shape
-    (the NLP itself is always reused)."""
+    """Plan one sweep (a Scenario, a scenario file or dict).
+
+    ``intervals`` overrides the collocation grid, ``solver`` the scenario's NLP solver
+    (ipopt | fatrop); ``warm=True`` starts from this process's last solution of the same shape
+    (the NLP itself is always reused); ``compile``: see :mod:`wdpss_opt.planning.compiled`.
+    Raises InfeasibleError naming the binding constraint when the request cannot be met.
+    """
     sc = to_scenario(problem)
-    return planner_for(sc, intervals, solver).solve(sc, warm=warm)
+    return planner_for(sc, intervals, solver, compile).solve(sc, warm=warm)
 
 
 def _plan_worker(args: tuple) -> Plan | Exception:

@@ -3,8 +3,8 @@
 The swept angle follows the phase references (or a rest-to-rest ramp on moves) with its rates
 and accelerations; the other coordinates stay at home. At every check point the wrench the wires
 must exert (``robot.inverse_dynamics``, with the aero wrench when the wind is on) is shared out
-by :func:`wdpss_opt.tension.distribute_many` when that module is available and succeeds, else by
-the least-squares tension ``t = t_ref + A^+ (w - A t_ref)``; ``tau = t - f_act`` is averaged over
+by the exact polygon solver of :func:`wdpss_opt.tension.distribute_many` where it succeeds, else
+by the least-squares tension ``t = t_ref + A^+ (w - A t_ref)``; ``tau = t - f_act`` is averaged over
 each interval (tau is piecewise constant).
 """
 
@@ -18,28 +18,35 @@ from .nlp import NLP, aero_function
 from .problem import Layout, guess_angle
 
 
-def aero_wrench(robot: Robot, X: np.ndarray, V: float) -> np.ndarray:
+def aero_wrench(X: np.ndarray, V: float, aero_data=None) -> np.ndarray:
     """Aero wrench (N, 6) at poses X (N, 6) for wind speed V (m/s); zeros when V = 0."""
     if V <= 0:
         return np.zeros_like(X)
-    f = aero_function(robot).map(X.shape[0])
+    f = aero_function(None if aero_data is None else str(aero_data)).map(X.shape[0])
     return np.asarray(f(X.T, V).full()).T
 
 
-def tensions_for(robot: Robot, X, w_wires, t_ref) -> np.ndarray:
-    """Tensions (N, n) with ``A t = w_wires``: OSQP distribution if available, else lstsq."""
+def tensions_for(robot: Robot, X, w_wires, t_ref, t_min, t_max) -> np.ndarray:
+    """Tensions (N, n) with ``A t = w_wires``: the exact polygon distribution where it succeeds
+    (:func:`wdpss_opt.tension.distribute_many`), else least squares about ``t_ref``."""
+    A = robot.structure_matrix(X)
     try:
-        from .. import tension  # noqa: F401  (issue 3; optional until it lands)
+        from ..tension import distribute_many
 
-        res = tension.distribute_many(
-            robot, X, w_ext=-w_wires - robot.gravity_wrench(X), t_ref=t_ref
+        res = distribute_many(
+            robot,
+            X,
+            w_ext=-w_wires - robot.gravity_wrench(X),
+            t_ref=t_ref,
+            solver="polygon",
+            t_min=t_min,
+            t_max=t_max,
+            A=A,
         )
-        t = np.asarray([r.tensions for r in res] if isinstance(res, list) else res.tensions)
-        if t.shape == (X.shape[0], robot.n_wires) and np.all(np.isfinite(t)):
-            return t
+        if np.all(res.ok):
+            return np.asarray(res.tensions)
     except Exception:  # noqa: BLE001 - any failure falls back to the least-squares guess
         pass
-    A = robot.structure_matrix(X)
     r = w_wires - np.einsum("kij,j->ki", A, t_ref)
     return t_ref + np.einsum("kji,kj->ki", np.linalg.pinv(A), r)
 
@@ -61,7 +68,7 @@ def initial_guess(sc: Scenario, lay: Layout, nlp: NLP, T_phase: list[float]) -> 
     Xc, Xdc, Xddc = X[K + 1 :], Xd[K + 1 :], Xdd[K + 1 :]
     x[nlp.iZ] = np.concatenate([Xc, Xdc], axis=1).reshape(K, m, 12)[:, 1 : d + 1, :]
     x[nlp.ia] = Xddc.reshape(K, m, 6)
-    w_ext = aero_wrench(robot, Xc, sc.wind_speed)
+    w_ext = aero_wrench(Xc, sc.wind_speed, sc.aero_data)
     w_wires, f_act = robot.inverse_dynamics(Xc, Xdc, Xddc, w_ext)
     lim = sc.limits
     t_ref = (
@@ -69,7 +76,7 @@ def initial_guess(sc: Scenario, lay: Layout, nlp: NLP, T_phase: list[float]) -> 
         if sc.objective.t_ref is not None
         else 0.5 * (lim.tension_min + lim.tension_max)
     )
-    t = tensions_for(robot, Xc, w_wires, t_ref)
+    t = tensions_for(robot, Xc, w_wires, t_ref, lim.tension_min, lim.tension_max)
     tau = (t - f_act).reshape(K, m, robot.n_wires).mean(axis=1)
     x[nlp.itau] = np.clip(tau, lim.actuator_min, lim.actuator_max)
     for j, ph in enumerate(nlp.free_phases):

@@ -33,13 +33,13 @@ from .problem import Layout
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def point_function(robot: Robot, wind: bool) -> ca.Function:
+def point_function(robot: Robot, wind: bool, aero_data: str | None = None) -> ca.Function:
     """``(X, Xd, a, tau, V) -> (residual 6, tensions n, wire speeds n)`` (one CSE'd SX Function)."""
     n = robot.n_wires
     X, Xd, a = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6), ca.SX.sym("a", 6)
     tau, V = ca.SX.sym("tau", n), ca.SX.sym("V")
     f = robot.functions
-    w = aero_function(robot)(X, V) if wind else ca.SX.zeros(6)
+    w = aero_function(aero_data)(X, V) if wind else ca.SX.zeros(6)
     r = f["residual"](X, Xd, a, tau, w)
     t = f["tensions_implicit"](X, Xd, a, tau)
     ldot = f["wire_rates"](X, Xd, a)[0]
@@ -56,7 +56,7 @@ def point_function(robot: Robot, wind: bool) -> ca.Function:
 _AERO: dict = {}
 
 
-def aero_function(robot: Robot, path=None) -> ca.Function:
+def aero_function(path: str | None = None) -> ca.Function:
     """The aero model's ``aero_wrench(X, V)`` (shipped data unless ``path``), built once."""
     from ..aero import AeroModel  # layer 3; imported only when the wind is on
 
@@ -70,27 +70,38 @@ class Vars:
     """Allocates named blocks of the decision vector in order, remembering their indices."""
 
     def __init__(self) -> None:
-        self.syms: list[ca.SX] = []
         self.n = 0
 
-    def add(self, name: str, *shape: int) -> tuple[ca.SX, np.ndarray]:
+    def add(self, *shape: int) -> np.ndarray:
         size = int(np.prod(shape))
-        s = ca.SX.sym(name, size)
-        self.syms.append(s)
         idx = np.arange(self.n, self.n + size).reshape(shape, order="F" if len(shape) > 1 else "C")
         self.n += size
-        return s, idx
+        return idx
+
+
+def _ccs_index(n_rows: int, rows: np.ndarray, cols: np.ndarray):
+    """Unique (row, col) pairs as a Sparsity and the nonzero position of every input pair."""
+    key = cols.astype(np.int64) * n_rows + rows
+    uniq, pos = np.unique(key, return_inverse=True)
+    sp_rows, sp_cols = (uniq % n_rows).tolist(), (uniq // n_rows).tolist()
+    return uniq, pos, sp_rows, sp_cols
 
 
 class NLP:
-    """The SX collocation NLP of one layout on one robot (see the module docstring).
+    """The collocation NLP of one layout on one robot (see the module docstring).
 
     Index arrays (into x): ``iz`` (K+1, 12), ``itau`` (K, n), ``iZ`` (K, d, 12), ``ia``
     (K, m, 6), ``ih`` (n_free,); into g: ``ig_t``, ``ig_v`` (K, m, n), ``ig_eq`` equalities,
     ``ig_tag`` (interval, kind) per equality row for diagnosis.
+
+    The NLP is an MX graph over one SX interval function mapped over the grid. Its derivatives
+    are assembled from per-interval SX derivatives (Jacobian, Hessian of the interval's
+    Lagrangian, gradient of its effort) scattered into the global sparsity, so building costs
+    one small interval's AD and an evaluation costs K small dense-ish blocks; optionally those
+    interval functions are compiled to C once and cached on disk (:mod:`.compiled`).
     """
 
-    def __init__(self, robot: Robot, lay: Layout) -> None:
+    def __init__(self, robot: Robot, lay: Layout, compile: bool | None = None) -> None:
         t0 = time.perf_counter()
         self.robot, self.layout = robot, lay
         n, d, K = robot.n_wires, lay.degree, lay.K
@@ -100,86 +111,87 @@ class NLP:
             [[0.0], tau_n[1:]] + ([[1.0]] if lay.scheme == "legendre" else [])
         )
         m = self.m = len(self.check_tau)
-        C, D, B = coefficients(d, lay.scheme)
-        self.C, self.D, self.B = C, D, B
+        self.C, self.D, self.B = coefficients(d, lay.scheme)
         self.phase_of = np.concatenate([[i] * p.K for i, p in enumerate(lay.phases)])
-        free = [i for i, p in enumerate(lay.phases) if p.free]
-        fixed = [i for i, p in enumerate(lay.phases) if not p.free]
-        self.free_phases, self.fixed_phases = free, fixed
-
+        self.free_phases = [i for i, p in enumerate(lay.phases) if p.free]
+        self.fixed_phases = [i for i, p in enumerate(lay.phases) if not p.free]
         v = Vars()
-        z, tau, Zc, A = [], [], [], []
         iz, itau, iZ, ia = [], [], [], []
         for _ in range(K):
-            s, i = v.add("z", 12)
-            z.append(s)
-            iz.append(i)
-            s, i = v.add("tau", n)
-            tau.append(s)
-            itau.append(i)
-            s, i = v.add("Z", 12, d)
-            Zc.append(ca.reshape(s, 12, d))
-            iZ.append(i.T)
-            s, i = v.add("a", 6, m)
-            A.append(ca.reshape(s, 6, m))
-            ia.append(i.T)
-        s, i = v.add("z", 12)
-        z.append(s)
-        iz.append(i)
-        h_free, ih = v.add("h", len(free)) if free else (ca.SX(0, 1), np.zeros(0, int))
+            iz.append(v.add(12))
+            itau.append(v.add(n))
+            iZ.append(v.add(12, d).T)
+            ia.append(v.add(6, m).T)
+        iz.append(v.add(12))
+        self.ih = v.add(len(self.free_phases))
         self.iz, self.itau = np.array(iz), np.array(itau)
-        self.iZ, self.ia, self.ih = np.array(iZ), np.array(ia), ih
+        self.iZ, self.ia = np.array(iZ), np.array(ia)
         self.nx = v.n
-        x = ca.vertcat(*v.syms)
-
         # parameters: fixed step lengths, wind speed, t_ref (n), weights (time, effort, smooth)
-        p_h = ca.SX.sym("h_fixed", len(fixed))
-        V, tref, wts = ca.SX.sym("V"), ca.SX.sym("t_ref", n), ca.SX.sym("weights", 3)
-        p = ca.vertcat(p_h, V, tref, wts)
-        self.np_ = p.numel()
-        h_of_phase = {}
-        for j, ph in enumerate(free):
-            h_of_phase[ph] = h_free[j]
-        for j, ph in enumerate(fixed):
-            h_of_phase[ph] = p_h[j]
-
-        F = self._interval_function(robot, lay)
-        g_eq, g_t, g_v, tags = [], [], [], []
-        effort, total_time = 0, 0
-        for k in range(K):
-            h = h_of_phase[int(self.phase_of[k])]
-            eq, t, ld, e = F(z[k], z[k + 1], Zc[k], A[k], tau[k], h, V, tref)
-            g_eq.append(eq)
-            g_t.append(t)
-            g_v.append(ld)
-            tags += [(k, "dynamics")] * eq.numel()
-            effort += e
-            total_time += h
-        smooth = sum(ca.sumsqr(tau[k + 1] - tau[k]) for k in range(K - 1))
-        if lay.periodic:
-            g_eq.append(z[K] - z[0])
-            tags += [(K - 1, "periodicity")] * 12
-        g_eq, g_t, g_v = ca.vertcat(*g_eq), ca.vertcat(*g_t), ca.vertcat(*g_v)
-        ne, nt = g_eq.numel(), g_t.numel()
-        self.ig_eq = np.arange(ne)
-        self.ig_t = (ne + np.arange(nt)).reshape(K, m, n)
-        self.ig_v = (ne + nt + np.arange(nt)).reshape(K, m, n)
-        self.ig_tag = tags
-        g = ca.vertcat(g_eq, g_t, g_v)
-        self.ng = g.numel()
-        f = wts[0] * total_time + wts[1] * effort / n + wts[2] * smooth
-        self.nlp = {"x": x, "p": p, "f": f, "g": g}
-        self.time_fn = ca.Function("phase_T", [x, p], [total_time])
+        self.np_ = len(self.fixed_phases) + 1 + n + 3
+        self._layout_maps(lay)
+        self.F = self._interval_function(robot, lay)
+        self.local = local_derivatives(self.F, self.neq_loc + 2 * self.nt_loc, compile)
+        self._build()
         self.symbolic_time = time.perf_counter() - t0
         self._solvers: dict = {}
 
+    # ------------------------------------------------------------------ index maps
+    def _layout_maps(self, lay: Layout) -> None:
+        """Local-to-global maps of the interval function's variables and rows."""
+        K, n, d, m = self.K, self.n, self.d, self.m
+        cols = [
+            np.concatenate(
+                [self.iz[k], self.iz[k + 1], self.itau[k], self.iZ[k].ravel(), self.ia[k].ravel()]
+            )
+            for k in range(K)
+        ]
+        IW = np.array(cols).T  # (nw - 1, K) indices into x
+        ih_xp = np.empty(K, int)  # index of each interval's h in vertcat(x, p)
+        gi_h = np.full(K, -1)
+        for k in range(K):
+            ph = int(self.phase_of[k])
+            if ph in self.free_phases:
+                ih_xp[k] = gi_h[k] = self.ih[self.free_phases.index(ph)]
+            else:
+                ih_xp[k] = self.nx + self.fixed_phases.index(ph)
+        self.IW, self.ih_xp = IW, ih_xp
+        self.GI = np.vstack([IW, gi_h[None, :]])  # (nw, K), -1: a parameter, not in x
+        self.nw = self.GI.shape[0]
+        neq = 12 * d + 6 * m + 12
+        self.neq_loc, self.nt_loc = neq, n * m
+        ne = neq * K + (12 if lay.periodic else 0)
+        nt = self.nt_loc * K
+        self.ig_eq = np.arange(ne)
+        self.ig_t = (ne + np.arange(nt)).reshape(K, m, n)
+        self.ig_v = (ne + nt + np.arange(nt)).reshape(K, m, n)
+        self.ng = ne + 2 * nt
+        self.ig_tag = [(k, "dynamics") for k in range(K) for _ in range(neq)]
+        self.ig_tag += [(K - 1, "periodicity")] * (12 if lay.periodic else 0)
+        self.GR = np.vstack(
+            [
+                np.arange(neq)[:, None] + neq * np.arange(K)[None, :],
+                self.ig_t.reshape(K, -1).T,
+                self.ig_v.reshape(K, -1).T,
+            ]
+        )
+
     def _interval_function(self, robot: Robot, lay: Layout) -> ca.Function:
+        """``(w, V, t_ref) -> (g_local, effort)`` of one interval (SX).
+
+        ``w = (z_k, z_k+1, tau_k, vec Z_k, vec a_k, h)`` in the order of :attr:`GI`;
+        ``g_local = (collocation, residuals, continuity, tensions, wire speeds)``.
+        """
         n, d, m = self.n, self.d, self.m
         C, D, B = self.C, self.D, self.B
-        pf = point_function(robot, lay.wind)
-        z0, z1 = ca.SX.sym("z0", 12), ca.SX.sym("z1", 12)
-        Zc, A = ca.SX.sym("Z", 12, d), ca.SX.sym("a", 6, m)
-        tau, h, V, tref = ca.SX.sym("tau", n), ca.SX.sym("h"), ca.SX.sym("V"), ca.SX.sym("tr", n)
+        pf = point_function(robot, lay.wind, lay.aero_data)
+        w = ca.SX.sym("w", 24 + n + 12 * d + 6 * m + 1)
+        V, tref = ca.SX.sym("V"), ca.SX.sym("tr", n)
+        z0, z1, tau = w[0:12], w[12:24], w[24 : 24 + n]
+        o = 24 + n
+        Zc = ca.reshape(w[o : o + 12 * d], 12, d)
+        A = ca.reshape(w[o + 12 * d : o + 12 * d + 6 * m], 6, m)
+        h = w[-1]
         Zall = ca.horzcat(z0, Zc)  # 12 x (d+1)
         dZ = ca.mtimes(Zall, ca.DM(C))  # 12 x d: h * derivative at the nodes
         coll = ca.vertcat(
@@ -196,11 +208,99 @@ class NLP:
                 e = t - tref if lay.effort_kind == "tension" else tau
                 eff += B[q - 1] * ca.sumsqr(e)
         cont = z1 - ca.mtimes(Zall, ca.DM(D))
-        eq = ca.vertcat(coll, *res, cont)
-        return ca.Function(
-            "interval",
-            [z0, z1, Zc, A, tau, h, V, tref],
-            [eq, ca.vertcat(*ts), ca.vertcat(*lds), h * eff],
+        g = ca.vertcat(coll, *res, cont, *ts, *lds)
+        return ca.Function("interval", [w, V, tref], [g, h * eff])
+
+    # ------------------------------------------------------------------ NLP and derivatives
+    def _build(self) -> None:
+        K, n, nx, nw = self.K, self.n, self.nx, self.nw
+        loc = self.local
+        x, p = ca.MX.sym("x", nx), ca.MX.sym("p", self.np_)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
+        nfix = len(self.fixed_phases)
+        V, tref, wts = p[nfix], p[nfix + 1 : nfix + 1 + n], p[nfix + 1 + n :]
+        xp = ca.vertcat(x, p)
+        W = ca.vertcat(
+            ca.reshape(x[self.IW.ravel(order="F").tolist()], nw - 1, K),
+            ca.reshape(xp[self.ih_xp.tolist()], 1, K),
+        )
+        tau = ca.reshape(x[self.itau.ravel().tolist()], n, K)
+        T = ca.sum2(W[-1, :])
+        smooth = ca.sumsqr(tau[:, 1:] - tau[:, :-1]) if K > 1 else ca.MX(0)
+        f_simple = wts[0] * T + wts[2] * smooth
+        periodic = self.layout.periodic
+        per = x[self.iz[K].tolist()] - x[self.iz[0].tolist()] if periodic else ca.MX(0, 1)
+
+        # values: g in global order = local rows scattered by GR (+ periodicity rows)
+        gl, eff = loc["F"].map(K, "serial")(W, V, tref)
+        order = np.argsort(self.GR.ravel(order="F"), kind="stable")
+        g_all = ca.vec(gl)
+        ne_loc = self.neq_loc * K
+        g_vals = g_all[order.tolist()]
+        if periodic:
+            g_vals = ca.vertcat(g_vals[:ne_loc], per, g_vals[ne_loc:])
+        f = f_simple + wts[1] * ca.sum2(eff) / n
+        self.nlp = {"x": x, "p": p, "f": f, "g": g_vals}
+        self.time_fn = ca.Function("duration", [x, p], [T])
+
+        # Jacobian of g: local nonzeros scattered (each global entry comes from one interval)
+        jr, jc = loc["jac_rows"], loc["jac_cols"]
+        R = self.GR[jr, :]  # (nnzJ, K)
+        Cg = self.GI[jc, :]
+        keep = (Cg >= 0).ravel(order="F")
+        Rk, Ck = R.ravel(order="F")[keep], Cg.ravel(order="F")[keep]
+        if periodic:
+            rp = np.concatenate([ne_loc + np.arange(12)] * 2)
+            cp = np.concatenate([self.iz[K], self.iz[0]])
+            Rk, Ck = np.concatenate([Rk, rp]), np.concatenate([Ck, cp])
+        uniq, pos, sr, sc = _ccs_index(self.ng, Rk, Ck)
+        Jsp = ca.Sparsity.triplet(self.ng, nx, sr, sc)
+        _, jnz = loc["jac"].map(K, "serial")(W, V, tref)
+        src = ca.vec(jnz)[np.nonzero(keep)[0].tolist()]
+        if periodic:
+            src = ca.vertcat(src, ca.DM.ones(12), -ca.DM.ones(12))
+        inv = np.empty(len(uniq), int)
+        inv[pos] = np.arange(len(pos))
+        J = ca.sparsity_cast(src[inv.tolist()], Jsp)
+        self.jac_g = ca.Function("nlp_jac_g", [x, p], [g_vals, J], ["x", "p"], ["g", "jac_g_x"])
+
+        # gradient of f: interval effort gradients summed into x, plus the simple terms
+        _, ge = loc["grad"].map(K, "serial")(W, V, tref)  # (nw, K)
+        gi = self.GI.ravel(order="F")
+        kg = np.nonzero(gi >= 0)[0]
+        Sg = ca.DM(ca.Sparsity.triplet(nx, nw * K, gi[kg].tolist(), kg.tolist()), 1.0)
+        grad = wts[1] / n * ca.mtimes(Sg, ca.vec(ge)) + ca.gradient(f_simple, x)
+        self.grad_f = ca.Function("nlp_grad_f", [x, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
+
+        # Hessian of the Lagrangian (upper triangle): interval blocks + smoothness (constant)
+        hr, hc = loc["hess_rows"], loc["hess_cols"]
+        HR, HC = self.GI[hr, :], self.GI[hc, :]
+        keepH = ((HR >= 0) & (HC >= 0)).ravel(order="F")
+        a, b = HR.ravel(order="F")[keepH], HC.ravel(order="F")[keepH]
+        rows, cols = np.minimum(a, b), np.maximum(a, b)
+        s_r, s_c, s_v = _smooth_hessian(self.itau)
+        rows_all, cols_all = np.concatenate([rows, s_r]), np.concatenate([cols, s_c])
+        uniq, pos, sr, sc = _ccs_index(nx, rows_all, cols_all)
+        Hsp = ca.Sparsity.triplet(nx, nx, sr, sc)
+        lam = ca.reshape(lam_g[self.GR.ravel(order="F").tolist()], self.GR.shape[0], K)
+        s_eff = lam_f * wts[1] / n
+        hnz = loc["hess"].map(K, "serial")(W, V, tref, lam, s_eff)
+        nL = len(rows)
+        S = ca.DM(
+            ca.Sparsity.triplet(len(uniq), nL, pos[:nL].tolist(), np.arange(nL).tolist()), 1.0
+        )
+        src_h = ca.vec(hnz)[np.nonzero(keepH)[0].tolist()]
+        s_vals = np.zeros(len(uniq))
+        np.add.at(s_vals, pos[nL:], s_v)  # (a DM from triplets would take values in CCS order)
+        Ss = ca.DM(s_vals)
+        Hnz = ca.mtimes(S, src_h) + lam_f * wts[2] * Ss
+        H = ca.sparsity_cast(Hnz, Hsp)
+        self.hess_lag = ca.Function(
+            "nlp_hess_l",
+            [x, p, lam_f, lam_g],
+            [H],
+            ["x", "p", "lam_f", "lam_g"],
+            ["hess_gamma_x_x"],
         )
 
     # ------------------------------------------------------------------ solvers
@@ -212,8 +312,58 @@ class NLP:
         if key not in self._solvers:
             t0 = time.perf_counter()
             opts = solver_options(name, warm, options, max_iter, tol, verbose)
+            if name == "ipopt":
+                opts.update(jac_g=self.jac_g, grad_f=self.grad_f, hess_lag=self.hess_lag)
             self._solvers[key] = (ca.nlpsol("plan", name, self.nlp, opts), time.perf_counter() - t0)
         return self._solvers[key]
+
+
+def _smooth_hessian(itau: np.ndarray):
+    """Upper-triangle entries of the Hessian of sum_k |tau_k+1 - tau_k|^2 (unit weight)."""
+    K = itau.shape[0]
+    cnt = np.full(K, 2.0)
+    if K == 1:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    cnt[0] = cnt[-1] = 1.0
+    r = [itau.ravel()]
+    c = [itau.ravel()]
+    v = [np.repeat(2.0 * cnt, itau.shape[1])]
+    a, b = itau[:-1].ravel(), itau[1:].ravel()
+    r.append(np.minimum(a, b))
+    c.append(np.maximum(a, b))
+    v.append(np.full(a.size, -2.0))
+    return np.concatenate(r), np.concatenate(c), np.concatenate(v)
+
+
+def local_derivatives(F: ca.Function, n_rows: int, compile: bool | None = None) -> dict:
+    """Per-interval value, Jacobian, effort gradient and Lagrangian Hessian (SX Functions).
+
+    Returned with the (row, col) pattern of the Jacobian and of the Hessian's upper triangle;
+    compiled to C and cached on disk per ``compile`` (see :mod:`.compiled`).
+    """
+    from .compiled import LAST, maybe_compile
+
+    w, V, tref = F.sx_in()
+    g, eff = F(w, V, tref)
+    J = ca.jacobian(g, w)
+    jr, jc = J.sparsity().get_triplet()
+    lam, s = ca.SX.sym("lam", n_rows), ca.SX.sym("s")
+    L = ca.dot(lam, g) + s * eff
+    H = ca.triu(ca.hessian(L, w)[0])
+    hr, hc = H.sparsity().get_triplet()
+    fns = {
+        "F": F,
+        "jac": ca.Function("interval_jac", [w, V, tref], [g, ca.vertcat(*J.nonzeros())]),
+        "grad": ca.Function("interval_grad", [w, V, tref], [eff, ca.gradient(eff, w)]),
+        "hess": ca.Function("interval_hess", [w, V, tref, lam, s], [ca.vertcat(*H.nonzeros())]),
+    }
+    out = maybe_compile(fns, compile)
+    out["F"] = F  # values stay SX: casadi may differentiate them (e.g. final multipliers)
+    out["compiled"], out["compile_time"] = bool(LAST["compiled"]), float(LAST["compile_time"])
+    out.update(
+        jac_rows=np.array(jr), jac_cols=np.array(jc), hess_rows=np.array(hr), hess_cols=np.array(hc)
+    )
+    return out
 
 
 def solver_options(
@@ -229,6 +379,7 @@ def solver_options(
             "acceptable_tol": max(tol, 1e-6),
             "mu_strategy": "adaptive",
             "linear_solver": "mumps",
+            "mumps_pivot_order": 0,
         }
         if warm:
             ip.update(
@@ -253,9 +404,11 @@ def solver_options(
     }
 
 
-def nlp_for(robot: Robot, lay: Layout) -> NLP:
-    """The NLP of (robot, layout shape), built once and cached per robot."""
+def nlp_for(robot: Robot, lay: Layout, compile: bool | None = None) -> NLP:
+    """The NLP of (robot, layout shape), built once and cached per robot (see
+    :mod:`.compiled` for ``compile``)."""
     per_robot = _CACHE.setdefault(robot, {})
-    if lay.key not in per_robot:
-        per_robot[lay.key] = NLP(robot, lay)
-    return per_robot[lay.key]
+    key = (lay.key, compile)
+    if key not in per_robot:
+        per_robot[key] = NLP(robot, lay, compile)
+    return per_robot[key]

@@ -29,32 +29,41 @@ class Planner:
     """Plans the sweeps of one problem shape; re-solves with new data and a warm start.
 
     ``planner = Planner(scenario); plan = planner.solve()``; then
-    ``planner.solve(scenario.replace({"sweep.rate": 0.2}), warm=True)`` reuses the NLP (same
-    shape) and starts from the last solution.
+    ``planner.solve(scenario.replace({"wind_speed": 20.0}), warm=True)`` reuses the NLP (same
+    shape) and starts from the last solution (primal and dual). ``compile``: see
+    :mod:`wdpss_opt.planning.compiled` (None: use a cached compiled library if there is one).
     """
 
     def __init__(
-        self, scenario: Scenario, intervals: int | None = None, solver: str | None = None
+        self,
+        scenario: Scenario,
+        intervals: int | None = None,
+        solver: str | None = None,
+        compile: bool | None = None,
     ) -> None:
         self.scenario = scenario
         self.intervals = intervals
         self.solver_name = solver or scenario.solver.name
         self.layout: Layout = layout(scenario, intervals)
         t0 = time.perf_counter()
-        self.nlp: NLP = nlp_for(scenario.robot, self.layout)
+        self.nlp: NLP = nlp_for(scenario.robot, self.layout, compile)
         self.build_time = time.perf_counter() - t0
         self.last: dict | None = None
 
     def solve(
         self, scenario: Scenario | None = None, warm: bool | None = None, check_statics: bool = True
     ) -> Plan:
-        """Plan ``scenario`` (default: the planner's own); ``warm`` defaults to True when a
-        previous solution of this planner exists."""
+        """Plan ``scenario`` (default: the planner's own; it must have the same shape).
+
+        ``warm`` (default: True when this planner has solved before) starts from the previous
+        solution, its rates rescaled to the new durations.
+        """
         sc = scenario or self.scenario
         lay = layout(sc, self.intervals)
         if lay.key != self.layout.key or sc.robot is not self.scenario.robot:
             raise InputError(
-                "Planner.solve: scenario has another problem shape; use a new Planner (or plan())"
+                "Planner.solve: the scenario has another problem shape (phases, "
+                "grid, wind on/off); use a new Planner or plan()"
             )
         warm = self.last is not None if warm is None else warm
         if check_statics:
@@ -63,16 +72,15 @@ class Planner:
         T_guess = [guess_duration(p) for p in lay.phases]
         data = _bounds(sc, lay, nlp, T_guess)
         if warm and self.last is not None:
-            x0, lam_x, lam_g = self.last["x"], self.last["lam_x"], self.last["lam_g"]
+            x0 = _rescaled(nlp, self.last, data["p"])
+            lam_x, lam_g = self.last["lam_x"], self.last["lam_g"]
         else:
             x0, lam_x, lam_g = initial_guess(sc, lay, nlp, T_guess), None, None
             warm = False
         so = sc.solver
         t0 = time.perf_counter()
-        solver, solver_build = nlp.solver(
-            self.solver_name, warm, so.options, so.max_iter, so.tol, so.verbose
-        )
-        build = time.perf_counter() - t0
+        solver, _ = nlp.solver(self.solver_name, warm, so.options, so.max_iter, so.tol, so.verbose)
+        solver_build = time.perf_counter() - t0
         args = dict(
             x0=np.clip(x0, data["lbx"], data["ubx"]),
             p=data["p"],
@@ -98,22 +106,41 @@ class Planner:
             "success": bool(st.get("success")),
             "iterations": int(st.get("iter_count", -1)),
             "solve_time": wall,
-            "build_time": self.build_time + nlp.symbolic_time * 0 + build,
-            "solver_build_time": solver_build,
+            "build_time": self.build_time + solver_build,
             "objective": float(res["f"]),
             "warm": bool(warm),
+            "compiled": nlp.local["compiled"],
+            "compile_time": nlp.local["compile_time"],
             "n_variables": nlp.nx,
             "n_constraints": nlp.ng,
             "intervals": nlp.K,
             "degree": lay.degree,
             "scheme": lay.scheme,
         }
+        self.build_time = 0.0  # paid once
         viol = diagnose.violations(nlp, out, data)
         stats["max_violation"] = viol["max"]
         if not (stats["success"] or status in _OK) or viol["max"] > 1e-5:
             diagnose.raise_failure(sc, lay, nlp, out, data, stats, viol)
-        self.last = {"x": out["x"], "lam_x": out["lam_x"], "lam_g": out["lam_g"]}
+        self.last = {"x": out["x"], "lam_x": out["lam_x"], "lam_g": out["lam_g"], "p": data["p"]}
         return _plan(sc, lay, nlp, out, data, stats)
+
+
+def _rescaled(nlp: NLP, last: dict, p_new: np.ndarray) -> np.ndarray:
+    """The previous solution with rates and accelerations rescaled to the new fixed steps."""
+    x = last["x"].copy()
+    nf = len(nlp.fixed_phases)
+    if nf == 0:
+        return x
+    ratio = np.ones(nlp.K)
+    r_phase = last["p"][:nf] / p_new[:nf]
+    for j, ph in enumerate(nlp.fixed_phases):
+        ratio[nlp.phase_of == ph] = r_phase[j]
+    x[nlp.iz[:-1, 6:]] *= ratio[:, None]
+    x[nlp.iz[-1, 6:]] *= ratio[-1]
+    x[nlp.iZ[:, :, 6:]] *= ratio[:, None, None]
+    x[nlp.ia] *= ratio[:, None, None] ** 2
+    return x
 
 
 def _axis_pose(sc: Scenario, angle: float) -> np.ndarray:

@@ -52,6 +52,7 @@ class Layout:
     wind: bool
     periodic: bool
     effort_kind: str
+    aero_data: str | None = None  # aero coefficient file (None: shipped data), when wind is on
 
     @property
     def key(self) -> tuple:
@@ -62,6 +63,7 @@ class Layout:
             self.wind,
             self.periodic,
             self.effort_kind,
+            self.aero_data if self.wind else None,
         )
 
     @property
@@ -103,8 +105,9 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
             phases.append(Phase("hold", Kh, hold, a, a, None, sw.tolerance, sw.still_tolerance))
         phases = tuple(phases)
         periodic = False
+    aero = None if sc.aero_data is None else str(sc.aero_data)
     return Layout(
-        phases, col.degree, col.scheme, sc.wind_speed > 0, periodic, sc.objective.effort_kind
+        phases, col.degree, col.scheme, sc.wind_speed > 0, periodic, sc.objective.effort_kind, aero
     )
 
 

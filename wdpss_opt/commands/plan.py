@@ -1,0 +1,104 @@
+"""``wdpss-opt plan <scenario>``: plan an attack-angle sweep, print a summary, write the plot.
+
+Plot path: ``--plot FILE`` if given; else next to ``--out`` (same name, ``.png``); else
+``<scenario name>.png`` in the current folder (``sweep_paper.png`` for
+``problems/sweep_paper.toml``). ``--no-plot`` skips it. ``--out`` writes the plan as ``.npz`` (or
+``.json`` by suffix).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="plan an attack-angle sweep (direct collocation, IPOPT)")
+    p.add_argument("scenario", help="scenario TOML file, e.g. problems/sweep_paper.toml")
+    p.add_argument("--plot", metavar="FILE", help="plot file (default: see wdpss-opt plan -h)")
+    p.add_argument("--no-plot", action="store_true", help="do not write a plot")
+    p.add_argument("--out", metavar="FILE", help="write the plan (.npz, or .json)")
+    p.add_argument("--solver", choices=("ipopt", "fatrop"), help="NLP solver (default: scenario)")
+    p.add_argument("--intervals", type=int, metavar="K", help="collocation intervals override")
+    p.add_argument("--wind", type=float, metavar="V", help="wind speed override, m/s")
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="compile the interval functions to C (30-60 s once, then cached)",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def default_plot_path(scenario: str, out: str | None) -> Path:
+    """Where the plot goes without --plot: beside --out, else <scenario stem>.png here."""
+    if out:
+        return Path(out).with_suffix(".png")
+    return Path(Path(scenario).stem + ".png")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import InputError
+    from ..planning import plan, plot_plan
+    from ..scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    if args.wind is not None:
+        if not (math.isfinite(args.wind) and args.wind >= 0):
+            raise InputError("--wind: must be a finite speed >= 0 m/s")
+        sc = sc.replace({"wind_speed": args.wind})
+    if args.intervals is not None and args.intervals < 2:
+        raise InputError("--intervals: must be >= 2")
+    p = plan(
+        sc, intervals=args.intervals, solver=args.solver, compile=True if args.compile else None
+    )
+    if args.out:
+        p.save(args.out)
+    plot = None if args.no_plot else Path(args.plot or default_plot_path(args.scenario, args.out))
+    if plot is not None:
+        plot_plan(p, plot, (float(sc.limits.tension_min.min()), float(sc.limits.tension_max.max())))
+    if not args.quiet:
+        _summary(sc, p, plot, args.out)
+    return 0
+
+
+def _summary(sc, p, plot, out) -> None:
+    st = p.stats
+    ang = np.degrees(p.angle)
+    i_lo, i_hi = (
+        np.unravel_index(np.argmin(p.tensions), p.tensions.shape),
+        np.unravel_index(np.argmax(p.tensions), p.tensions.shape),
+    )
+    names = sc.robot.geometry.wire_names
+    print(f"{sc.name}  ({sc.source})")
+    print(
+        f"  sweep: {sc.sweep.kind}, {sc.sweep.axis} {ang[0]:+.1f} -> {ang[-1]:+.1f} deg "
+        f"(range {ang.min():+.1f} .. {ang.max():+.1f}), wind {sc.wind_speed:g} m/s"
+    )
+    print(
+        f"  duration: {p.duration:.3f} s"
+        + (f" ({st['frequency_hz']:.3f} Hz)" if "frequency_hz" in st else "")
+    )
+    print(
+        f"  tension: peak {p.tensions.max():.2f} N (wire {names[i_hi[1]]}, t = "
+        f"{p.t[i_hi[0]]:.2f} s), minimum {p.tensions.min():.2f} N (wire {names[i_lo[1]]}, "
+        f"t = {p.t[i_lo[0]]:.2f} s); limits {sc.limits.tension_min.min():g}.."
+        f"{sc.limits.tension_max.max():g} N"
+    )
+    print(
+        f"  actuator force: {p.tau.min():.2f} .. {p.tau.max():.2f} N; peak wire speed "
+        f"{st['wire_speed_max']:.3f} m/s"
+    )
+    print(
+        f"  solver: {st['solver']} {st['status']}, {st['iterations']} iterations, solve "
+        f"{st['solve_time']:.2f} s, build {st['build_time']:.2f} s"
+        f"{' (compiled)' if st.get('compiled') else ''}; {st['intervals']} intervals, "
+        f"degree {st['degree']} {st['scheme']}"
+    )
+    if out:
+        print(f"  plan: {out}")
+    if plot is not None:
+        print(f"  plot: {plot}")
