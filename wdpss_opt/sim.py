@@ -668,6 +668,11 @@ class SimResult:
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
+    def diverged_at(self) -> float | None:
+        """Time (s) at which the run left the reference by more than the divergence limit."""
+        return self.info.get("diverged_at")
+
+    @property
     def slack_events(self) -> int:
         """Number of times a wire went slack in the plant."""
         return sum(1 for e in self.events if e.kind == "slack")
@@ -750,6 +755,7 @@ def simulate(
     Xd0: np.ndarray | None = None,
     unilateral: bool = True,
     progress: Any = None,
+    divergence: float = 0.5,
 ) -> SimResult:
     """Run the closed loop: plant (Eq. 6, unilateral wires) + sensor + controller at ``rate`` Hz.
 
@@ -768,6 +774,9 @@ def simulate(
         X0, Xd0: initial plant state (default: the reference at t = 0, at rest).
         unilateral: wires can only pull (default); False makes them rods (tests).
         progress: optional tqdm-like object with ``update(n)``.
+        divergence: the run stops when the plant is this far (m, or rad of SO(3) error) from
+            the reference, or its state is no longer finite; the result then ends there and
+            ``result.diverged_at`` holds the time (None for a complete run).
     """
     if not (rate > 0 and math.isfinite(rate)):
         raise InputError(f"simulate: rate must be positive (Hz), got {rate}")
@@ -800,6 +809,7 @@ def simulate(
     ctime = np.zeros(K)
     status = np.empty(K, dtype=object)
     zero = np.zeros(6)
+    diverged_at = None
     for k in range(K):
         t = k * dt
         p, R, v, om = pl.x[0:3].copy(), pl.R, pl.x[12:15].copy(), pl.x[15:18].copy()
@@ -810,29 +820,53 @@ def simulate(
         ctime[k] = time.perf_counter() - c0
         status[k] = getattr(controller, "status", "ok")
         w = zero if load is None else np.asarray(load(t, X_true), dtype=float)
-        tens, lo, hi = pl.step(tau, w)
+        Xr = reference.sample(t)[0]
+        if _diverged(X_true, R, Xr, divergence) or not np.all(np.isfinite(tau)):
+            diverged_at = t
+            break
+        try:
+            tens, lo, hi = pl.step(tau, w)
+        except np.linalg.LinAlgError:
+            diverged_at = t
+            break
         out["X"][k], out["twist"][k] = X_true, np.r_[v, om]
-        out["X_ref"][k] = reference.sample(t)[0]
+        out["X_ref"][k] = Xr
         out["tau"][k], out["tensions"][k], out["lo"][k], out["hi"][k] = tau, tens, lo, hi
         Rs[k] = R
         if progress is not None and (k % 100 == 99 or k == K - 1):
             progress.update(100 if k % 100 == 99 else (k % 100) + 1)
+    Kd = K if diverged_at is None else int(round(diverged_at * rate))
     return SimResult(
         controller=getattr(controller, "name", type(controller).__name__),
-        t=np.arange(K) * dt,
-        X=out["X"],
-        R=Rs,
-        twist=out["twist"],
-        X_ref=out["X_ref"],
-        tau=out["tau"],
-        tensions=out["tensions"],
-        tension_lo=out["lo"],
-        tension_hi=out["hi"],
-        controller_time=ctime,
-        status=status.astype(str),
+        t=np.arange(Kd) * dt,
+        X=out["X"][:Kd],
+        R=Rs[:Kd],
+        twist=out["twist"][:Kd],
+        X_ref=out["X_ref"][:Kd],
+        tau=out["tau"][:Kd],
+        tensions=out["tensions"][:Kd],
+        tension_lo=out["lo"][:Kd],
+        tension_hi=out["hi"][:Kd],
+        controller_time=ctime[:Kd],
+        status=status[:Kd].astype(str),
         events=list(pl.events),
         negative_tension_steps=pl.negative_tension_steps,
         t_min=np.asarray(plant.tension_min),
         t_max=np.asarray(plant.tension_max),
-        info={"rate": rate, "substeps": substeps, "unilateral": unilateral},
+        info={
+            "rate": rate,
+            "substeps": substeps,
+            "unilateral": unilateral,
+            "duration": T,
+            "diverged_at": diverged_at,
+        },
     )
+
+
+def _diverged(X: np.ndarray, R: np.ndarray, X_ref: np.ndarray, limit: float) -> bool:
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(R))):
+        return True
+    if np.linalg.norm(X[:3] - X_ref[:3]) > limit:
+        return True
+    c = 0.5 * (np.trace(rot_zyx_np(X_ref[3:]).T @ R) - 1.0)
+    return math.acos(min(1.0, max(-1.0, c))) > limit

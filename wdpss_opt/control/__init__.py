@@ -14,7 +14,15 @@ from .paper_pd import (
     paper_pd_law_function,
     paper_pd_v_function,
 )
-from .reference import PitchRamp, PlanReference, SetPoint, as_reference
+from .reference import (
+    Oscillation,
+    PitchRamp,
+    PlanReference,
+    Ramp,
+    SetPoint,
+    as_reference,
+    from_scenario,
+)
 
 __all__ = [
     "Controller",
@@ -26,7 +34,10 @@ __all__ = [
     "paper_pd_function",
     "paper_pd_law_function",
     "paper_pd_v_function",
+    "Oscillation",
     "PitchRamp",
+    "Ramp",
+    "from_scenario",
     "PlanReference",
     "SetPoint",
     "as_reference",

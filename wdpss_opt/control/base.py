@@ -259,6 +259,8 @@ def law_functions(robot: Robot) -> dict[str, ca.Function]:
     * ``ctc_terms(X, Xd, X_ref, Xd_ref, Xdd_ref, w_load, Kp, Kv) -> (w_wires, f_act, A)``: the
       computed-torque wire wrench and actuator inertia/damping forces for
       ``a = nud_ref + Kv e_dot + Kp e``.
+    * ``ref_inverse(X_ref, Xd_ref, Xdd_ref, w_load) -> (w_wires, f_act, A)``: inverse dynamics of
+      the reference itself.
     """
     fns = _LAW_CACHE.get(robot)
     if fns is not None:
@@ -293,6 +295,15 @@ def law_functions(robot: Robot) -> dict[str, ca.Function]:
         ["X", "Xd", "X_ref", "Xd_ref", "Xdd_ref", "w_load", "Kp", "Kv"],
         ["w_wires", "f_act", "A"],
     )
-    fns = {"pd_terms": pd_terms, "ctc_terms": ctc_terms}
+    wr, far = twist_model(robot).inverse(Xr[:3], ca.reshape(Rr, 9, 1), Xdr[:3], om_r, nud_r, w_load)
+    Ar = ca.densify(f["structure_matrix"](Xr))
+    ref_inverse = ca.Function(
+        "ref_inverse",
+        [Xr, Xdr, Xddr, w_load],
+        [ca.densify(wr), ca.densify(far), Ar],
+        ["X_ref", "Xd_ref", "Xdd_ref", "w_load"],
+        ["w_wires", "f_act", "A"],
+    )
+    fns = {"pd_terms": pd_terms, "ctc_terms": ctc_terms, "ref_inverse": ref_inverse}
     _LAW_CACHE[robot] = fns
     return fns

@@ -97,6 +97,43 @@ def reference_actuation(
     return tens - f_act, ok
 
 
+def reference_actuation_many(
+    model, reference, times: np.ndarray, load=None, margin: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Actuator forces (K, n) realising the reference at the times (K,), and an ok flag (K,).
+
+    The reference's own tau when it has one; else batched inverse dynamics (one mapped CasADi
+    call) and the tension distribution of ``wdpss_opt.tension`` for all times at once (the exact
+    polygon solver for 8 wires, OSQP warm-started along the times otherwise), limits tightened by
+    ``margin``.
+    """
+    from ..tension import distribute_many
+
+    times = np.asarray(times, dtype=float)
+    Xr, Xdr, Xddr, tau = reference.sample(times)
+    if tau is not None:
+        return np.asarray(tau, dtype=float), np.ones(times.size, dtype=bool)
+    K = times.size
+    W = np.zeros((K, 6))
+    if load is not None:
+        W = np.array([load(t, x) for t, x in zip(times, Xr, strict=True)])
+    fn = law_functions(model)["ref_inverse"].map(K, "serial")
+    w_wires, f_act, Af = (np.asarray(o.full()) for o in fn(Xr.T, Xdr.T, Xddr.T, W.T))
+    n = model.n_wires
+    A = Af.reshape(6, n, K, order="F").transpose(2, 0, 1)  # horzcat'ed blocks -> (K, 6, n)
+    batch = distribute_many(
+        model,
+        Xr,
+        w_ext=-w_wires.T,
+        include_gravity=False,
+        A=A,
+        solver="polygon" if n == 8 else "osqp",
+        t_min=np.asarray(model.tension_min) + margin,
+        t_max=np.asarray(model.tension_max) - margin,
+    )
+    return batch.tensions - f_act.T, np.asarray(batch.ok, dtype=bool)
+
+
 class FeedForward(Controller):
     """No feedback: the reference's actuator forces, sampled at the middle of each period.
 

@@ -15,7 +15,15 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["SetPoint", "PitchRamp", "PlanReference", "as_reference"]
+__all__ = [
+    "SetPoint",
+    "Ramp",
+    "PitchRamp",
+    "Oscillation",
+    "PlanReference",
+    "as_reference",
+    "from_scenario",
+]
 
 
 class SetPoint:
@@ -36,15 +44,55 @@ class SetPoint:
         return np.broadcast_to(self.X, shape).copy(), np.zeros(shape), np.zeros(shape), None
 
 
-class PitchRamp:
-    """The paper's sweep (Section 3.2): pitch from ``start`` to ``end`` at a constant ``rate``.
+_AXES = {"roll": 3, "pitch": 4, "yaw": 5}
 
-    The rate rises from 0 to ``rate`` over ``blend`` seconds with the smoothstep
-    ``3u^2 - 2u^3`` (continuous acceleration, finite jerk), stays constant, and falls the same
-    way, so the reference starts and ends at rest. Duration ``hold_before + |end - start| / rate
-    + blend + hold_after``. Position and roll, yaw stay at ``X0`` (default: the paper rig's home,
-    (0, 0, 1) m). Angles in rad, rate in rad/s. With ``blend = 0`` the rate is a step (the
-    paper's constant-speed reading, infinite acceleration at the ends).
+
+def _axis_index(axis: str) -> int:
+    if axis not in _AXES:
+        raise InputError(f"axis must be one of {sorted(_AXES)}, got {axis!r}")
+    return _AXES[axis]
+
+
+class _AxisReference:
+    """One attitude angle moving, the rest of the pose held at X0 (shared sampling code)."""
+
+    axis_index = 4
+    X0 = np.zeros(6)
+
+    def _profile(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def sample(self, t: Any):
+        scalar = isinstance(t, float | int) or np.ndim(t) == 0
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        th, rt, ac = self._profile(tt)
+        k = self.axis_index
+        if scalar:
+            X = self.X0.copy()
+            Xd, Xdd = np.zeros(6), np.zeros(6)
+            X[k], Xd[k], Xdd[k] = th[0], rt[0], ac[0]
+            return X, Xd, Xdd, None
+        n = tt.shape[0]
+        X = np.tile(self.X0, (n, 1))
+        Xd, Xdd = np.zeros((n, 6)), np.zeros((n, 6))
+        X[:, k], Xd[:, k], Xdd[:, k] = th, rt, ac
+        return X, Xd, Xdd, None
+
+    def angle_at(self, t: Any) -> np.ndarray:
+        """Reference angle of the moving axis (rad) at time(s) t."""
+        return self._profile(np.atleast_1d(np.asarray(t, dtype=float)))[0]
+
+
+class Ramp(_AxisReference):
+    """Rest-to-rest ramp-cruise-ramp of one attitude angle: the paper's sweep (Section 3.2).
+
+    From ``start`` to ``end`` (rad) cruising at ``rate`` (rad/s), with ``ramp`` s of raised-cosine
+    acceleration at each end: rate ``w (s/r - sin(2 pi s/r) / (2 pi))`` over the first ramp,
+    mirrored at the end, so angle, rate and acceleration are continuous and the reference starts
+    and ends at rest. It is the planner's reference (``wdpss_opt.scenario.ramp_profile``), with its
+    derivatives in closed form. Duration ``hold_before + |end - start| / rate + ramp +
+    hold_after``. The position and the other two angles stay at ``X0`` (default (0, 0, 1) m, level).
+    ``ramp = 0`` gives the paper's literal constant rate (a velocity step at both ends).
     """
 
     def __init__(
@@ -52,111 +100,116 @@ class PitchRamp:
         start: float = math.radians(-45.0),
         end: float = math.radians(45.0),
         rate: float = 0.157,
-        blend: float = 1.0,
+        ramp: float = 1.0,
+        axis: str = "pitch",
+        X0: np.ndarray | None = None,
         hold_before: float = 0.0,
         hold_after: float = 0.0,
-        X0: np.ndarray | None = None,
     ) -> None:
         if not (rate > 0 and math.isfinite(rate)):
-            raise InputError(f"PitchRamp: rate must be positive (rad/s), got {rate}")
-        if blend < 0 or hold_before < 0 or hold_after < 0:
-            raise InputError("PitchRamp: blend and holds must be >= 0 s")
+            raise InputError(f"Ramp: rate must be positive (rad/s), got {rate}")
+        if not (ramp >= 0 and hold_before >= 0 and hold_after >= 0):
+            raise InputError("Ramp: ramp and holds must be >= 0 s")
         if not (math.isfinite(start) and math.isfinite(end)) or start == end:
+            raise InputError(f"Ramp: start and end must be finite and differ, got {start}, {end}")
+        if abs(end - start) / rate < ramp:
             raise InputError(
-                f"PitchRamp: start and end must be finite and differ, got {start}, {end}"
+                f"Ramp: the ramps ({ramp} s each) do not fit: the cruise at {rate} "
+                f"rad/s takes only {abs(end - start) / rate:.3g} s"
             )
+        self.axis, self.axis_index = axis, _axis_index(axis)
         self.start, self.end = float(start), float(end)
         self.sign = 1.0 if end > start else -1.0
-        self.rate, self.blend = float(rate), float(blend)
+        self.rate, self.ramp = float(rate), float(ramp)
         self.hold_before, self.hold_after = float(hold_before), float(hold_after)
-        self.ramp_time = abs(end - start) / rate + blend
+        self.ramp_time = abs(end - start) / rate + ramp
         self.duration = hold_before + self.ramp_time + hold_after
+        X0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]) if X0 is None else np.asarray(X0, float)
+        if X0.shape != (6,) or not np.all(np.isfinite(X0)):
+            raise InputError(f"Ramp: X0 must be a finite (6,) pose, got {X0}")
+        self.X0 = X0.copy()
+        self.X0[self.axis_index] = self.start
+
+    def _up(self, s: np.ndarray):
+        w, r = self.rate, self.ramp
+        c, sn = np.cos(2 * np.pi * s / r), np.sin(2 * np.pi * s / r)
+        th = w * (s * s / (2 * r) + r / (4 * np.pi**2) * (c - 1.0))
+        return th, w * (s / r - sn / (2 * np.pi)), w / r * (1.0 - c)
+
+    def _profile(self, t: np.ndarray):
+        w, r, T = self.rate, self.ramp, self.ramp_time
+        total = abs(self.end - self.start)
+        s = np.clip(t - self.hold_before, 0.0, T)
+        th = w * r / 2 + w * (s - r)
+        rt = np.full_like(s, w)
+        ac = np.zeros_like(s)
+        if r > 0:
+            m1, m3 = s < r, s > T - r
+            a1, b1, c1 = self._up(s[m1])
+            th[m1], rt[m1], ac[m1] = a1, b1, c1
+            a3, b3, c3 = self._up(T - s[m3])
+            th[m3], rt[m3], ac[m3] = total - a3, b3, -c3
+        moving = (t >= self.hold_before) & (t <= self.hold_before + T)
+        rt = np.where(moving, rt, 0.0)
+        ac = np.where(moving, ac, 0.0)
+        return self.start + self.sign * th, self.sign * rt, self.sign * ac
+
+    def time_of(self, angle: Any) -> np.ndarray:
+        """Time(s) at which the reference passes ``angle`` (rad), by bisection."""
+        p = np.atleast_1d(np.asarray(angle, dtype=float))
+        lo = np.full(p.shape, self.hold_before)
+        hi = np.full(p.shape, self.hold_before + self.ramp_time)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = self.sign * (self._profile(mid)[0] - p) < 0
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        return 0.5 * (lo + hi)
+
+
+#: The paper's sweep is a pitch ramp.
+PitchRamp = Ramp
+
+
+class Oscillation(_AxisReference):
+    """``mean + amplitude sin(2 pi frequency t)`` on one axis for ``periods`` periods (rad, Hz)."""
+
+    def __init__(
+        self,
+        mean: float,
+        amplitude: float,
+        frequency: float,
+        periods: int = 1,
+        axis: str = "pitch",
+        X0: np.ndarray | None = None,
+    ) -> None:
+        if not (frequency > 0 and amplitude >= 0 and periods >= 1):
+            raise InputError("Oscillation: needs frequency > 0, amplitude >= 0, periods >= 1")
+        self.axis, self.axis_index = axis, _axis_index(axis)
+        self.mean, self.amplitude, self.frequency = float(mean), float(amplitude), float(frequency)
+        self.duration = periods / frequency
         X0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]) if X0 is None else np.asarray(X0, float)
         self.X0 = X0.copy()
 
-    def _theta(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Angle travelled, rate and acceleration at ramp time tau (array), sign excluded."""
-        w, b, T = self.rate, self.blend, self.ramp_time
-        tau = np.clip(tau, 0.0, T)
-        th, rt, ac = np.zeros_like(tau), np.zeros_like(tau), np.zeros_like(tau)
-        total = abs(self.end - self.start)
-        if b > 0:
-            u = tau / b
-            m1 = tau < b
-            th[m1] = w * b * (u[m1] ** 3 - 0.5 * u[m1] ** 4)
-            rt[m1] = w * (3 * u[m1] ** 2 - 2 * u[m1] ** 3)
-            ac[m1] = w / b * (6 * u[m1] - 6 * u[m1] ** 2)
-            ue = (T - tau) / b
-            m3 = tau > T - b
-            th[m3] = total - w * b * (ue[m3] ** 3 - 0.5 * ue[m3] ** 4)
-            rt[m3] = w * (3 * ue[m3] ** 2 - 2 * ue[m3] ** 3)
-            ac[m3] = -w / b * (6 * ue[m3] - 6 * ue[m3] ** 2)
-            m2 = ~(m1 | m3)
-        else:
-            m2 = np.ones_like(tau, dtype=bool)
-        th[m2] = w * b / 2 + w * (tau[m2] - b)
-        rt[m2] = w
-        return th, rt, ac
+    def _profile(self, t: np.ndarray):
+        w = 2 * np.pi * self.frequency
+        tt = np.clip(t, 0.0, self.duration)
+        a = self.amplitude
+        return self.mean + a * np.sin(w * tt), a * w * np.cos(w * tt), -a * w * w * np.sin(w * tt)
 
-    def pitch_at(self, t: Any) -> np.ndarray:
-        """Reference pitch (rad) at time(s) t."""
-        return self.sample(t)[0][..., 4]
 
-    def time_of(self, pitch: Any) -> np.ndarray:
-        """Time(s) at which the reference pitch passes ``pitch`` (rad), by bisection."""
-        p = np.atleast_1d(np.asarray(pitch, dtype=float))
-        lo = np.full(p.shape, self.hold_before)
-        hi = np.full(p.shape, self.hold_before + self.ramp_time)
-        target = self.sign * (p - self.start)
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            th = self._theta(mid - self.hold_before)[0]
-            lo, hi = np.where(th < target, mid, lo), np.where(th < target, hi, mid)
-        return 0.5 * (lo + hi)
-
-    def _scalar(self, t: float):
-        w, b, T = self.rate, self.blend, self.ramp_time
-        tau = t - self.hold_before
-        if tau <= 0.0 or tau >= T:
-            th, rt, ac = (0.0 if tau <= 0.0 else abs(self.end - self.start)), 0.0, 0.0
-        elif tau < b:
-            u = tau / b
-            th, rt, ac = (
-                w * b * (u**3 - 0.5 * u**4),
-                w * (3 * u**2 - 2 * u**3),
-                w / b * (6 * u - 6 * u**2),
-            )
-        elif tau > T - b:
-            u = (T - tau) / b
-            th = abs(self.end - self.start) - w * b * (u**3 - 0.5 * u**4)
-            rt, ac = w * (3 * u**2 - 2 * u**3), -w / b * (6 * u - 6 * u**2)
-        else:
-            th, rt, ac = w * b / 2 + w * (tau - b), w, 0.0
-        X = self.X0.copy()
-        Xd, Xdd = np.zeros(6), np.zeros(6)
-        X[4] = self.start + self.sign * th
-        Xd[4], Xdd[4] = self.sign * rt, self.sign * ac
-        return X, Xd, Xdd, None
-
-    def sample(self, t: Any):
-        if isinstance(t, float | int):
-            return self._scalar(float(t))
-        t = np.asarray(t, dtype=float)
-        tt = np.atleast_1d(t)
-        th, rt, ac = self._theta(tt - self.hold_before)
-        n = tt.shape[0]
-        X = np.tile(self.X0, (n, 1))
-        Xd, Xdd = np.zeros((n, 6)), np.zeros((n, 6))
-        X[:, 4] = self.start + self.sign * th
-        Xd[:, 4] = (
-            self.sign * rt * ((tt >= self.hold_before) & (tt <= self.hold_before + self.ramp_time))
-        )
-        Xdd[:, 4] = (
-            self.sign * ac * ((tt >= self.hold_before) & (tt <= self.hold_before + self.ramp_time))
-        )
-        if t.ndim == 0:
-            return X[0], Xd[0], Xdd[0], None
-        return X, Xd, Xdd, None
+def from_scenario(scenario: Any) -> Ramp | Oscillation:
+    """The analytic reference of a planner scenario (continuous sweep with a rate, or an
+    oscillation with a frequency); other sweeps need a plan (:class:`PlanReference`)."""
+    sw = scenario.sweep
+    X0 = np.asarray(scenario.robot.home, dtype=float)
+    if sw.kind == "continuous" and sw.rate is not None:
+        return Ramp(sw.angles[0], sw.angles[1], sw.rate, sw.ramp, axis=sw.axis, X0=X0)
+    if sw.kind == "oscillation" and sw.frequency is not None:
+        return Oscillation(sw.angles[0], sw.amplitude, sw.frequency, sw.periods, sw.axis, X0)
+    raise InputError(
+        f"{scenario.source}: a {sw.kind} sweep without a fixed timing has no "
+        "analytic reference; plan it first (reference = 'plan')"
+    )
 
 
 class PlanReference:

@@ -1,0 +1,101 @@
+"""``wdpss-opt track <scenario>``: closed-loop tracking of a sweep, with Table 1 at the end.
+
+``<scenario>`` is a tracking file (``problems/track_paper.toml``) or a planner scenario
+(``problems/sweep_paper.toml``, tracking defaults). ``--controller all`` runs every controller the
+file lists and prints the Table 1 comparison. ``--out`` writes one run's arrays (``.npz``: ``t``,
+``X`` plant pose, ``X_ref``, ``tau``, ``tensions`` plant, ``slack_events`` count, one row per
+control period); with ``all`` the controller name is added to the file name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+_CHOICES = ("paper-pd", "pd-qp", "ctc", "mpc", "feed-forward", "all")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("track", help="closed-loop tracking of a sweep (PD, PD+QP, CTC, MPC)")
+    p.add_argument("scenario", help="tracking or sweep TOML file, e.g. problems/track_paper.toml")
+    p.add_argument(
+        "--controller",
+        default="mpc",
+        choices=_CHOICES,
+        help="controller (default mpc; 'all' compares them in Table 1's format)",
+    )
+    p.add_argument("--plot", metavar="FILE", help="write a plot (.png) of the run(s)")
+    p.add_argument("--out", metavar="FILE", help="write the run's arrays (.npz)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulate only S seconds")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def _out_path(out: str, name: str, many: bool) -> Path:
+    p = Path(out)
+    if p.suffix != ".npz":
+        p = p.with_suffix(".npz")
+    return p.with_name(f"{p.stem}_{name}{p.suffix}") if many else p
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ..control.tracking import load_tracking, summarise, table1
+    from ..control.tracking import run as run_tracking
+    from ..errors import InputError
+
+    setup = load_tracking(args.scenario)
+    if args.duration is not None and not args.duration > 0:
+        raise InputError(f"--duration: must be positive, got {args.duration}")
+    names = list(setup.controllers) if args.controller == "all" else [args.controller]
+    show = not args.quiet and sys.stderr.isatty()
+    results = {}
+    for name in names:
+        T = args.duration or setup.duration or setup.reference.duration + 1.0 / setup.rate
+        with tqdm(
+            total=int(round(T * setup.rate)), desc=name, disable=not show, leave=False
+        ) as bar:
+            res = run_tracking(setup, name, duration=T, progress=bar)
+        results[name] = res
+        if args.out:
+            res.save_npz(_out_path(args.out, name, len(names) > 1))
+        if not args.quiet:
+            _print_summary(summarise(res))
+    full = args.duration is None and all(r.diverged_at is None for r in results.values())
+    if not args.quiet:
+        print(f"{setup.name}  ({setup.source})")
+        if full and hasattr(setup.reference, "time_of") and _paper_like(setup.reference):
+            print(table1(results, setup.reference).format())
+    if args.plot:
+        _plot(results, args.plot, setup.name)
+    return 0
+
+
+def _paper_like(reference) -> bool:
+    import math
+
+    lo, hi = sorted((reference.start, reference.end))
+    return lo <= math.radians(-45) + 1e-9 and hi >= math.radians(45) - 1e-9
+
+
+def _print_summary(s: dict) -> None:
+    div = "" if s["diverged_at"] is None else f", DIVERGED at {s['diverged_at']:.3f} s"
+    print(
+        f"{s['controller']}: attack-angle error max {s['max_attack_error_deg']:.4g} deg, "
+        f"rms {s['rms_attack_error_deg']:.3g} deg; position error max "
+        f"{s['max_position_error_mm']:.3g} mm; tensions {s['min_tension']:.2f} .. "
+        f"{s['max_tension']:.2f} N ({'within' if s['within_limits'] else 'OUTSIDE'} limits); "
+        f"slack events {s['slack_events']}; degraded controller steps {s['failed_steps']}; "
+        f"controller {s['controller_us_median']:.0f} us/step{div}"
+    )
+
+
+def _plot(results: dict, path: str, title: str) -> None:
+    from ..control.plots import plot_errors, plot_run
+
+    if len(results) == 1:
+        plot_run(next(iter(results.values())), path, title)
+    else:
+        plot_errors(results, path, title)

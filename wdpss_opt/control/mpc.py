@@ -1,0 +1,379 @@
+"""Linear time-varying MPC about the planned reference, tension limits as hard constraints, OSQP.
+
+Model (Euler coordinates, state ``x = (q, q_dot)``, ``q = X``, input ``u = tau``), discretised with
+the control period ``dt`` by semi-implicit Euler and linearised about the reference
+``(x_ref,k, u_ref,k)`` at the grid times ``t_k = t + k dt``:
+
+    dqd_{k+1} = dqd_k + dt (Fq_k dq_k + Fqd_k dqd_k + Fu_k du_k) + d^v_k
+    dq_{k+1}  = dq_k + dt dqd_{k+1} + d^q_k
+    t_min <= t_ref,k + Tq_k dq_k + Tqd_k dqd_k + Tu_k du_k <= t_max        (hard, k = 0..H-1)
+
+with ``f = forward_dynamics(X, Xd, tau, w_load)``, ``t = tensions(X, Xd, tau, w_load)`` (the plant
+tension ``tau + M l_ddot + B l_dot``), their Jacobians F and T, and the reference defects ``d``
+(zero when the reference obeys the discrete model). ``u_ref`` is the reference's own tau (a planner
+Plan) or, if it has none, inverse dynamics + tension distribution at the middle of each period.
+All linearisations are about the reference, not the measured state, so they are computed once at
+``reset`` for the whole run (one mapped CasADi call) and each period only slices them.
+
+QP in ``z = (dx_0 .. dx_H, du_0 .. du_{H-1})``: ``min sum_k dx_k' Q dx_k + dx_H' P dx_H +
+du_k' R du_k`` subject to ``dx_0 = x_meas - x_ref,0`` (angles wrapped), the dynamics and the
+tension rows. P is the discrete LQR (DARE) cost of the first linearisation. The constraint matrix
+keeps one sparsity pattern (dense blocks, explicit zeros kept) and is updated with ``Ax`` every
+period; OSQP is warm-started from the previous solution shifted by one period. The first input
+``u_ref,0 + du_0`` is applied. If OSQP does not return a solution, the LQR law
+``u_ref,0 - K dx_0`` is applied and ``status`` says why.
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from ..errors import InputError
+from .base import Controller, wrap_angles
+from .ctc import reference_actuation_many
+
+__all__ = ["MPC"]
+
+_NX = 12
+
+
+_LIN_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _functions(robot) -> dict[str, ca.Function]:
+    fns = _LIN_CACHE.get(robot)
+    if fns is None:
+        X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
+        tau, w = ca.SX.sym("tau", robot.n_wires), ca.SX.sym("w", 6)
+        f = robot.functions["forward_dynamics"](X, Xd, tau, w)
+        t = robot.functions["tensions"](X, Xd, tau, w)
+        outs = [
+            ca.jacobian(f, X),
+            ca.jacobian(f, Xd),
+            ca.jacobian(f, tau),
+            ca.jacobian(t, X),
+            ca.jacobian(t, Xd),
+            ca.jacobian(t, tau),
+        ]
+        lin = ca.Function(
+            "mpc_lin",
+            [X, Xd, tau, w],
+            [ca.densify(o) for o in outs],
+            ["X", "Xd", "tau", "w"],
+            ["Fq", "Fqd", "Fu", "Tq", "Tqd", "Tu"],
+        )
+        ev = ca.Function(
+            "mpc_eval",
+            [X, Xd, tau, w],
+            [ca.densify(f), ca.densify(t)],
+            ["X", "Xd", "tau", "w"],
+            ["f", "t"],
+        )
+        fns = {"lin": lin, "eval": ev}
+        _LIN_CACHE[robot] = fns
+    return fns
+
+
+def _lin_function(robot) -> ca.Function:
+    """Jacobians of the forward dynamics and of the tensions in (X, Xd, tau), cached."""
+    return _functions(robot)["lin"]
+
+
+def _eval_function(robot) -> ca.Function:
+    """Forward dynamics and tensions at (X, Xd, tau, w), cached."""
+    return _functions(robot)["eval"]
+
+
+class _Pattern:
+    """COO triplets collected block by block; ``perm`` maps COO order to CSC data order."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.sizes: dict[str, int] = {}
+
+    def block(self, name: str, r0: int, c0: int, nr: int, nc: int) -> None:
+        rr, cc = np.meshgrid(np.arange(nr), np.arange(nc), indexing="ij")
+        self.rows.append((r0 + rr).ravel())
+        self.cols.append((c0 + cc).ravel())
+        self.sizes[name] = self.sizes.get(name, 0) + nr * nc
+
+    def diag(self, name: str, r0: int, c0: int, n: int) -> None:
+        self.rows.append(r0 + np.arange(n))
+        self.cols.append(c0 + np.arange(n))
+        self.sizes[name] = self.sizes.get(name, 0) + n
+
+    def build(self, shape: tuple[int, int]) -> tuple[sp.csc_matrix, np.ndarray]:
+        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
+        ids = np.arange(1, rows.size + 1, dtype=float)
+        M = sp.csc_matrix((ids, (rows, cols)), shape=shape)
+        M.sort_indices()
+        if M.nnz != rows.size:
+            raise RuntimeError("MPC pattern: duplicate entries")
+        perm = M.data.astype(np.int64) - 1
+        return M, perm
+
+
+class MPC(Controller):
+    """LTV MPC on OSQP (see the module docstring).
+
+    Args:
+        horizon: H, prediction steps of one control period each.
+        q: state weights (q_pos, q_att, q_vel, q_rate) or 12 values; r: input weight (1/N^2).
+        margin: N kept inside the tension limits (constraint tightening).
+        eps: OSQP absolute and relative tolerance; max_iter: OSQP iteration cap.
+        lin_every: Jacobians are evaluated every lin_every periods along the reference and held
+            in between (the reference moves little in a few ms); values and defects every period.
+    """
+
+    name = "mpc"
+
+    def __init__(
+        self,
+        horizon: int = 20,
+        q: Any = (1e2, 1e2, 0.1, 0.1),
+        r: float = 1e-4,
+        margin: float = 0.5,
+        eps: float = 1e-4,
+        max_iter: int = 400,
+        lin_every: int = 5,
+    ) -> None:
+        super().__init__()
+        if int(horizon) != horizon or horizon < 1:
+            raise InputError(f"MPC: horizon must be a whole number >= 1, got {horizon}")
+        qv = np.asarray(q, dtype=float)
+        if qv.shape == (4,):
+            qv = np.repeat(qv, 3)
+        if qv.shape != (12,) or np.any(qv < 0) or not (r > 0):
+            raise InputError(f"MPC: q needs 4 or 12 values >= 0 and r > 0, got {q}, {r}")
+        self.H, self.qdiag, self.r = int(horizon), qv, float(r)
+        self.margin, self.eps, self.max_iter = float(margin), float(eps), int(max_iter)
+        self.iterations = 0
+        if int(lin_every) != lin_every or lin_every < 1:
+            raise InputError(f"MPC: lin_every must be a whole number >= 1, got {lin_every}")
+        self.lin_every = int(lin_every)
+
+    # ------------------------------------------------------------------ setup
+    def _setup(self) -> None:
+        m, H, dt = self.model, self.H, self.dt
+        self.n = m.n_wires
+        self._lo = np.asarray(m.tension_min, float) + self.margin
+        self._hi = np.asarray(m.tension_max, float) - self.margin
+        K = int(np.ceil(self.reference.duration / dt)) + H + 2
+        self._linearise(K)
+        self._build_qp()
+        self._K_lqr = self._lqr_gain()
+        self._z = self._y = None
+        self._j_matrix = None
+
+    def _linearise(self, K: int) -> None:
+        m, dt, ref = self.model, self.dt, self.reference
+        tk = np.arange(K) * dt
+        Xr, Xdr, _, _ = ref.sample(np.minimum(tk, ref.duration))
+        U, ok = reference_actuation_many(
+            m, ref, np.minimum(tk + 0.5 * dt, ref.duration), self.load, margin=self.margin
+        )
+        self.reference_infeasible = int(np.sum(~ok))
+        W = np.array([self._load(float(t), x) for t, x in zip(tk, Xr, strict=True)])
+        n = self.n
+        f_all, t_all = (
+            np.asarray(o.full()).T
+            for o in _eval_function(m).map(K, "serial")(Xr.T, Xdr.T, U.T, W.T)
+        )
+        # Jacobians on a coarser grid (every lin_every periods), held in between.
+        idx = np.arange(0, K, self.lin_every)
+        Kc = idx.size
+        outs = _lin_function(m).map(Kc, "serial")(Xr[idx].T, Xdr[idx].T, U[idx].T, W[idx].T)
+        Fq, Fqd, Fu, Tq, Tqd, Tu = (np.asarray(o.full()) for o in outs)
+
+        def blocks(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
+            # mapped outputs are horzcat'ed: (rows, Kc*cols) -> (K, rows, cols), held
+            b = a.reshape(rows, cols, Kc, order="F").transpose(2, 0, 1)
+            return np.repeat(b, self.lin_every, axis=0)[:K].copy()
+
+        self._Xr, self._Xdr, self._U = Xr, Xdr, U
+        self._Fq, self._Fqd, self._Fu = blocks(Fq, 6, 6), blocks(Fqd, 6, 6), blocks(Fu, 6, n)
+        self._Tq, self._Tqd, self._Tu = blocks(Tq, n, 6), blocks(Tqd, n, 6), blocks(Tu, n, n)
+        self._tref = t_all
+        # reference defects of the discrete model
+        dv = np.zeros((K, 6))
+        dq = np.zeros((K, 6))
+        dv[:-1] = Xdr[:-1] + dt * f_all[:-1] - Xdr[1:]
+        dq[:-1] = wrap_angles_pose(Xr[:-1] + dt * Xdr[1:] - Xr[1:])
+        self._dv, self._dq = dv, dq
+
+    def _build_qp(self) -> None:
+        import osqp
+
+        H, n = self.H, self.n
+        nxv = _NX * (H + 1)
+        nz = nxv + n * H
+        ncon = _NX + _NX * H + n * H
+        xi = lambda k: _NX * k  # noqa: E731 - column of dx_k
+        ui = lambda k: nxv + n * k  # noqa: E731 - column of du_k
+        pat = _Pattern()
+        pat.diag("init", 0, xi(0), _NX)
+        for k in range(H):
+            r = _NX + _NX * k
+            # velocity rows r..r+5: dqd_{k+1} - (I + dt Fqd) dqd_k - dt Fq dq_k - dt Fu du_k
+            pat.diag("one_v", r, xi(k + 1) + 6, 6)
+            pat.block("Fq", r, xi(k), 6, 6)
+            pat.block("Fqd", r, xi(k) + 6, 6, 6)
+            pat.block("Fu", r, ui(k), 6, n)
+            # position rows r+6..r+11: dq_{k+1} - dq_k - dt dqd_{k+1}
+            pat.diag("one_q", r + 6, xi(k + 1), 6)
+            pat.diag("minus_q", r + 6, xi(k), 6)
+            pat.diag("dt_q", r + 6, xi(k + 1) + 6, 6)
+        for k in range(H):
+            r = _NX + _NX * H + n * k
+            pat.block("Tq", r, xi(k), n, 6)
+            pat.block("Tqd", r, xi(k) + 6, n, 6)
+            pat.block("Tu", r, ui(k), n, n)
+        # COO values are assembled (_assemble) in the order the blocks were added here.
+        M, self._perm = pat.build((ncon, nz))
+        self._coo = np.zeros(self._perm.size)
+        self._dims = (nz, ncon, nxv)
+        self._assemble(0)
+        M.data = self._coo[self._perm]
+        Q = np.diag(self.qdiag)
+        P_term = self._terminal_cost()
+        blocks = [sp.csc_matrix(np.zeros((_NX, _NX)))]
+        blocks += [sp.csc_matrix(Q)] * (H - 1) + [sp.csc_matrix(Q + P_term)]
+        blocks += [sp.eye(n, format="csc") * self.r] * H
+        P = sp.triu(sp.block_diag(blocks, format="csc"), format="csc")
+        lb, ub = self._bounds(0, np.zeros(_NX))
+        self._osqp = osqp.OSQP()
+        self._osqp.setup(
+            P,
+            np.zeros(nz),
+            M,
+            lb,
+            ub,
+            verbose=False,
+            warm_starting=True,
+            polishing=False,
+            eps_abs=self.eps,
+            eps_rel=self.eps,
+            max_iter=self.max_iter,
+            check_termination=5,
+            adaptive_rho=True,
+        )
+        self._P = P
+        self._M = M
+
+    def _assemble(self, j: int) -> None:
+        """COO values of the constraint matrix for the horizon starting at grid index j."""
+        H, dt = self.H, self.dt
+        s = slice(j, j + H)
+        eye6 = np.eye(6)
+        Fq = (-dt * self._Fq[s]).reshape(H, -1)
+        Fqd = (-(eye6 + dt * self._Fqd[s])).reshape(H, -1)
+        Fu = (-dt * self._Fu[s]).reshape(H, -1)
+        dyn = np.concatenate(
+            [np.ones((H, 6)), Fq, Fqd, Fu, np.ones((H, 6)), -np.ones((H, 6)), np.full((H, 6), -dt)],
+            axis=1,
+        ).ravel()
+        ten = np.concatenate(
+            [self._Tq[s].reshape(H, -1), self._Tqd[s].reshape(H, -1), self._Tu[s].reshape(H, -1)],
+            axis=1,
+        ).ravel()
+        self._coo[:_NX] = 1.0
+        self._coo[_NX : _NX + dyn.size] = dyn
+        self._coo[_NX + dyn.size :] = ten
+
+    def _bounds(self, j: int, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        H = self.H
+        s = slice(j, j + H)
+        eq = np.concatenate([self._dv[s], self._dq[s]], axis=1).ravel()
+        tl = (self._lo - self._tref[s]).ravel()
+        tu = (self._hi - self._tref[s]).ravel()
+        return np.r_[dx0, eq, tl], np.r_[dx0, eq, tu]
+
+    def _discrete(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        dt = self.dt
+        Fq, Fqd, Fu = self._Fq[j], self._Fqd[j], self._Fu[j]
+        Av = np.hstack([dt * Fq, np.eye(6) + dt * Fqd])
+        Ad = np.vstack([np.hstack([np.eye(6), np.zeros((6, 6))]) + dt * Av, Av])
+        Bv = dt * Fu
+        Bd = np.vstack([dt * Bv, Bv])
+        return Ad, Bd
+
+    def _terminal_cost(self) -> np.ndarray:
+        Ad, Bd = self._discrete(0)
+        P = sla.solve_discrete_are(Ad, Bd, np.diag(self.qdiag), self.r * np.eye(self.n))
+        self._P_term = 0.5 * (P + P.T)
+        return self._P_term
+
+    def _lqr_gain(self) -> np.ndarray:
+        Ad, Bd = self._discrete(0)
+        P = self._P_term
+        return np.linalg.solve(self.r * np.eye(self.n) + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+
+    # ------------------------------------------------------------------ step
+    def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+        j = min(int(round(t / self.dt)), self._Xr.shape[0] - self.H - 1)
+        dx0 = np.r_[wrap_angles_pose(X - self._Xr[j]), Xd - self._Xdr[j]]
+        lb, ub = self._bounds(j, dx0)
+        if self._j_matrix is None or j - self._j_matrix >= self.lin_every or j < self._j_matrix:
+            # Jacobians change every lin_every periods: refresh the matrix (and OSQP's
+            # factorisation) then, with the blocks of the window starting now.
+            self._assemble(j)
+            self._osqp.update(Ax=self._coo[self._perm], l=lb, u=ub)
+            self._j_matrix = j
+        else:
+            self._osqp.update(l=lb, u=ub)
+        if self._z is not None:
+            self._osqp.warm_start(x=self._shift(self._z), y=self._shift_dual(self._y))
+        res = self._osqp.solve(raise_error=False)
+        self.iterations = int(res.info.iter)
+        z = np.asarray(res.x, dtype=float)
+        nxv = self._dims[2]
+        if res.info.status_val in (1, 2) and np.all(np.isfinite(z)):
+            self._z, self._y = z, np.asarray(res.y, dtype=float)
+            self.status = "ok" if res.info.status_val == 1 else "mpc: solved inaccurate"
+            return self._U[j] + z[nxv : nxv + self.n]
+        self._z = None
+        self.status = f"mpc: {res.info.status}, LQR fallback"
+        return self._U[j] - self._K_lqr @ dx0
+
+    def _shift_dual(self, y: np.ndarray) -> np.ndarray:
+        H, n = self.H, self.n
+        dyn = y[_NX : _NX + _NX * H].reshape(H, _NX)
+        ten = y[_NX + _NX * H :].reshape(H, n)
+        dyn = np.vstack([dyn[1:], dyn[-1:]])
+        ten = np.vstack([ten[1:], ten[-1:]])
+        return np.r_[y[:_NX], dyn.ravel(), ten.ravel()]
+
+    def _shift(self, z: np.ndarray) -> np.ndarray:
+        nxv, n = self._dims[2], self.n
+        xs = z[:nxv].reshape(-1, _NX)
+        us = z[nxv:].reshape(-1, n)
+        xs = np.vstack([xs[1:], xs[-1:]])
+        us = np.vstack([us[1:], us[-1:]])
+        return np.r_[xs.ravel(), us.ravel()]
+
+    def qp_matrices(self) -> dict[str, Any]:
+        """The QP's fixed-pattern matrices (P upper, constraint matrix M at grid 0) and sizes,
+        for code generation (e.g. OSQP's ``codegen``)."""
+        nz, ncon, nxv = self._dims
+        return {
+            "P": self._P,
+            "A": self._M,
+            "n_variables": nz,
+            "n_constraints": ncon,
+            "horizon": self.H,
+            "perm": self._perm,
+        }
+
+
+def wrap_angles_pose(d: np.ndarray) -> np.ndarray:
+    """Pose differences with the angle entries wrapped to (-pi, pi]."""
+    d = np.array(d, dtype=float)
+    d[..., 3:6] = wrap_angles(d[..., 3:6])
+    return d
