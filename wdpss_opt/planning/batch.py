@@ -94,33 +94,59 @@ def plan_many(
 
 
 def max_frequency(
-    problem: Scenario | str | Path | dict, amplitudes_deg: Iterable[float], **kw: Any
+    problem: Scenario | str | Path | dict,
+    amplitudes_deg: Iterable[float],
+    rel_tol: float = 0.01,
+    probe_iter: int = 150,
+    **kw: Any,
 ) -> list[tuple[float, float | None]]:
     """Highest frequency (Hz) of the scenario's oscillation the wires allow, per amplitude.
 
-    Each amplitude is a minimum-period problem (``frequency_hz`` left free, objective ``time``)
-    warm-started from the previous amplitude. Returns ``[(amplitude_deg, f_max or None)]``, None
-    where even the slowest period is infeasible.
+    For each amplitude: a minimum-period solve (``frequency_hz`` free, pure time objective) gives
+    a feasible frequency; the NLP is non-convex, so that can be a local optimum, and fixed-
+    frequency solves then step up by 5 % until one fails and bisect the bracket to ``rel_tol``.
+    A probe that needs more than ``probe_iter`` IPOPT iterations counts as infeasible (proving
+    infeasibility takes IPOPT hundreds of restoration iterations; feasible probes take 10-30).
+    Returns ``[(amplitude_deg, f_max or None)]``: the highest frequency found feasible, None where
+    even the minimum-period problem is infeasible.
     """
     sc = to_scenario(problem)
     if sc.sweep.kind != "oscillation":
         raise InputError("max_frequency: the scenario's sweep must be an oscillation")
     out = []
-    warm = False
     for a in amplitudes_deg:
         v = sc.replace(
             {
                 "sweep.amplitude_deg": float(a),
                 "sweep.frequency_hz": None,
                 "objective.time": max(sc.objective.time, 1.0),
+                "objective.effort": 1e-7,  # a regulariser only: the pure minimum period
+                "objective.smoothness": 1e-7,
             }
         )
         try:
-            p = plan(v, warm=warm, **kw)
+            f_lo = plan(v, **kw).stats["frequency_hz"]
         except InfeasibleError:
             out.append((float(a), None))
-            warm = False
             continue
-        out.append((float(a), p.stats["frequency_hz"]))
-        warm = True
+        fixed = v.replace(
+            {"objective.time": 0.0, "sweep.frequency_hz": f_lo, "solver.max_iter": probe_iter}
+        )
+
+        def feasible(f: float, fixed=fixed) -> bool:
+            try:
+                plan(fixed.replace({"sweep.frequency_hz": f}), warm=True, **kw)
+                return True
+            except InfeasibleError:
+                return False
+
+        f_hi = 1.05 * f_lo
+        for _ in range(20):
+            if not feasible(f_hi):
+                break
+            f_lo, f_hi = f_hi, 1.05 * f_hi
+        while f_hi - f_lo > rel_tol * f_lo:
+            mid = 0.5 * (f_lo + f_hi)
+            f_lo, f_hi = (mid, f_hi) if feasible(mid) else (f_lo, mid)
+        out.append((float(a), float(f_lo)))
     return out

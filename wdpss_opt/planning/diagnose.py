@@ -212,10 +212,16 @@ def raise_failure(
             f"{stats['iterations']} iterations on a feasible point; raise "
             f"solver.max_iter or loosen solver.tol"
         )
+
+    def where(k: int, q: int) -> str:
+        return _where(sc, lay, nlp, x, data, k, q)
+
+    physical = _hardest_limit(sc, nlp, out)
     if v_in.size and v_in.max() > 1e-4:
         i = int(ineq[np.argmax(v_in)])
         name, k, q = _describe_g(sc, nlp, i, g[i] > data["ubg"][i])
         amount = float(v_in.max())
+        extra = ""
     else:
         # the dynamics took the violation: the binding inequality has the largest multiplier
         lam_g = np.abs(out["lam_g"])
@@ -230,8 +236,34 @@ def raise_failure(
             name, k, q = _describe_x(sc, nlp, i, out["lam_x"][i] > 0)
         amount = float(viol["eq"].max())
         name += "; the dynamics cannot be met with it"
+        extra = ""
+        if physical is not None and not name.startswith(physical[0].split(":")[0]):
+            extra = f"; limit working hardest: {physical[0]} at {where(physical[1], physical[2])}"
     raise InfeasibleError(
-        f"{name}, binding at {_where(sc, lay, nlp, x, data, k, q)} "
-        f"(largest violation {amount:.3g}; {stats['solver']} status {status})"
+        f"{name}, binding at {where(k, q)}{extra} "
+        f"(largest violation {amount:.3g}; {stats['solver']} status {status}"
+        + (
+            ", not proven: the solver stopped at solver.max_iter"
+            if "Maximum_Iter" in status
+            else ""
+        )
+        + ")"
         f" [{sc.source}]"
     )
+
+
+def _hardest_limit(sc: Scenario, nlp: NLP, out: dict) -> tuple[str, int, int] | None:
+    """The tension, wire-speed or actuator-force limit with the largest multiplier, if any."""
+    lam_g, lam_x = np.abs(out["lam_g"]), np.abs(out["lam_x"])
+    cands = []
+    for arr in (nlp.ig_t, nlp.ig_v):
+        i = int(arr.ravel()[np.argmax(lam_g[arr.ravel()])])
+        cands.append((lam_g[i], "g", i))
+    i = int(nlp.itau.ravel()[np.argmax(lam_x[nlp.itau.ravel()])])
+    cands.append((lam_x[i], "x", i))
+    lam, kind, i = max(cands)
+    if lam <= 1e-9:
+        return None
+    if kind == "g":
+        return _describe_g(sc, nlp, i, out["lam_g"][i] > 0)
+    return _describe_x(sc, nlp, i, out["lam_x"][i] > 0)

@@ -48,7 +48,7 @@ def tensions_for(robot: Robot, X, w_wires, t_ref, t_min, t_max) -> np.ndarray:
     except Exception:  # noqa: BLE001 - any failure falls back to the least-squares guess
         pass
     r = w_wires - np.einsum("kij,j->ki", A, t_ref)
-    return t_ref + np.einsum("kji,kj->ki", np.linalg.pinv(A), r)
+    return t_ref + np.einsum("kij,kj->ki", np.linalg.pinv(A), r)
 
 
 def initial_guess(sc: Scenario, lay: Layout, nlp: NLP, T_phase: list[float]) -> np.ndarray:

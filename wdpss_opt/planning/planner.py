@@ -173,16 +173,19 @@ def _bounds(sc: Scenario, lay: Layout, nlp: NLP, T_guess) -> dict:
             kk = np.arange(k0, k0 + p.K + 1)
             for idx in (nlp.iz[kk, ax], nlp.iZ[ks, :, ax]):
                 lbx[idx], ubx[idx] = p.start - p.tolerance, p.start + p.tolerance
+            # held exactly still: Xd = 0 at every node makes the Xd polynomial zero on the whole
+            # hold (node bounds alone would let it overshoot between nodes); still_tolerance is
+            # then the acceptance check, reported as stats["hold_speed_max"]
             for idx in (nlp.iz[kk, 6:], nlp.iZ[ks, :, 6:]):
-                lbx[idx], ubx[idx] = -p.still, p.still
+                lbx[idx] = ubx[idx] = 0.0
         k0 += p.K
     if not lay.periodic:
-        for k, ang, q in ((0, lay.phases[0].start, 0), (K, lay.phases[-1].end, nlp.m - 1)):
-            Xb = _axis_pose(sc, ang)
-            lbx[nlp.iz[k, :6]] = ubx[nlp.iz[k, :6]] = Xb
+        # at rest at both ends, at home with the swept angle set: Xd = 0. tau is piecewise
+        # constant, so the acceleration steps at t = 0 and T as tau does (before and after the
+        # sweep tau holds the static tensions).
+        for k, ang in ((0, lay.phases[0].start), (K, lay.phases[-1].end)):
+            lbx[nlp.iz[k, :6]] = ubx[nlp.iz[k, :6]] = _axis_pose(sc, ang)
             lbx[nlp.iz[k, 6:]] = ubx[nlp.iz[k, 6:]] = 0.0
-            ia = nlp.ia[min(k, K - 1), q]
-            lbx[ia] = ubx[ia] = 0.0
     else:  # the oscillation's phase: the swept angle starts at the mean, rising
         ph = lay.phases[0]
         lbx[nlp.iz[0, ax]] = ubx[nlp.iz[0, ax]] = ph.reference(np.array(0.0))
@@ -234,6 +237,9 @@ def _plan(sc: Scenario, lay: Layout, nlp: NLP, out: dict, data: dict, stats: dic
     stats["wire_speed_max"] = float(np.abs(out["g"][nlp.ig_v]).max())
     if sc.sweep.kind == "oscillation":
         stats["frequency_hz"] = sc.sweep.periods / float(t[-1])
+    holds = [k for k in range(K) if lay.phases[int(nlp.phase_of[k])].kind == "hold"]
+    if holds:
+        stats["hold_speed_max"] = float(np.abs(nodes[holds][:, :, 6:]).max())
     return Plan(
         t=t,
         X=Z[:, :6],
