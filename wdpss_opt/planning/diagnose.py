@@ -203,7 +203,7 @@ def raise_failure(
 ) -> None:
     """Raise InfeasibleError (or SolverError) describing why the solve failed."""
     x, g = out["x"], out["g"]
-    status = stats["status"]
+    status = str(stats["status"])
     ineq = np.concatenate([nlp.ig_t.ravel(), nlp.ig_v.ravel()])
     v_in = viol["g"][ineq]
     if viol["max"] <= 1e-5:

@@ -26,6 +26,7 @@ import weakref
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from ..model import Robot
 from .collocation import coefficients, nodes
 from .problem import Layout
@@ -160,27 +161,25 @@ class NLP:
         self.nw = self.GI.shape[0]
         neq = 12 * d + 6 * m + 12
         self.neq_loc, self.nt_loc = neq, n * m
-        ne = neq * K + (12 if lay.periodic else 0)
-        nt = self.nt_loc * K
-        self.ig_eq = np.arange(ne)
-        self.ig_t = (ne + np.arange(nt)).reshape(K, m, n)
-        self.ig_v = (ne + nt + np.arange(nt)).reshape(K, m, n)
-        self.ng = ne + 2 * nt
-        self.ig_tag = [(k, "dynamics") for k in range(K) for _ in range(neq)]
-        self.ig_tag += [(K - 1, "periodicity")] * (12 if lay.periodic else 0)
-        self.GR = np.vstack(
-            [
-                np.arange(neq)[:, None] + neq * np.arange(K)[None, :],
-                self.ig_t.reshape(K, -1).T,
-                self.ig_v.reshape(K, -1).T,
-            ]
+        # g is stage-ordered (what fatrop's structure detection needs): interval k owns rows
+        # k * nloc + (equalities, tensions, wire speeds); periodicity rows come last
+        nloc = neq + 2 * self.nt_loc
+        base = nloc * np.arange(K)[:, None]
+        self.ig_eq = np.concatenate(
+            [(base + np.arange(neq)).ravel(), K * nloc + np.arange(12 if lay.periodic else 0)]
         )
+        self.ig_t = (base + neq + np.arange(self.nt_loc)).reshape(K, m, n)
+        self.ig_v = (base + neq + self.nt_loc + np.arange(self.nt_loc)).reshape(K, m, n)
+        self.ng = K * nloc + (12 if lay.periodic else 0)
+        self.ig_tag = [(k, "dynamics") for k in range(K) for _ in range(nloc)]
+        self.ig_tag += [(K - 1, "periodicity")] * (12 if lay.periodic else 0)
+        self.GR = (base + np.arange(nloc)).T  # (nloc, K) global row of each local row
 
     def _interval_function(self, robot: Robot, lay: Layout) -> ca.Function:
         """``(w, V, t_ref) -> (g_local, effort)`` of one interval (SX).
 
         ``w = (z_k, z_k+1, tau_k, vec Z_k, vec a_k, h)`` in the order of :attr:`GI`;
-        ``g_local = (collocation, residuals, continuity, tensions, wire speeds)``.
+        ``g_local = (continuity, collocation, residuals, tensions, wire speeds)``.
         """
         n, d, m = self.n, self.d, self.m
         C, D, B = self.C, self.D, self.B
@@ -208,7 +207,7 @@ class NLP:
                 e = t - tref if lay.effort_kind == "tension" else tau
                 eff += B[q - 1] * ca.sumsqr(e)
         cont = z1 - ca.mtimes(Zall, ca.DM(D))
-        g = ca.vertcat(coll, *res, cont, *ts, *lds)
+        g = ca.vertcat(cont, coll, *res, *ts, *lds)  # gap-closing rows first (fatrop's order)
         return ca.Function("interval", [w, V, tref], [g, h * eff])
 
     # ------------------------------------------------------------------ NLP and derivatives
@@ -233,12 +232,8 @@ class NLP:
 
         # values: g in global order = local rows scattered by GR (+ periodicity rows)
         gl, eff = loc["F"].map(K, "serial")(W, V, tref)
-        order = np.argsort(self.GR.ravel(order="F"), kind="stable")
-        g_all = ca.vec(gl)
-        ne_loc = self.neq_loc * K
-        g_vals = g_all[order.tolist()]
-        if periodic:
-            g_vals = ca.vertcat(g_vals[:ne_loc], per, g_vals[ne_loc:])
+        g_vals = ca.vertcat(ca.vec(gl), per)
+        ne_loc = self.GR.size
         f = f_simple + wts[1] * ca.sum2(eff) / n
         self.nlp = {"x": x, "p": p, "f": f, "g": g_vals}
         self.time_fn = ca.Function("duration", [x, p], [T])
@@ -314,6 +309,23 @@ class NLP:
             opts = solver_options(name, warm, options, max_iter, tol, verbose)
             if name == "ipopt":
                 opts.update(jac_g=self.jac_g, grad_f=self.grad_f, hess_lag=self.hess_lag)
+            else:  # fatrop: stages x_k = z_k, u_k = (tau, Z, a); gap rows first in each stage
+                if self.free_phases or self.layout.periodic:
+                    raise InputError(
+                        "fatrop: only fixed-duration, non-periodic sweeps have the "
+                        "stage structure it needs; use ipopt"
+                    )
+                eq = np.zeros(self.ng, bool)
+                eq[self.ig_eq] = True
+                nu = self.nw - 1 - 24
+                opts.update(
+                    equality=eq.tolist(),
+                    structure_detection="manual",
+                    N=self.K,
+                    nx=[12] * (self.K + 1),
+                    nu=[nu] * self.K + [0],
+                    ng=[self.GR.shape[0] - 12] * self.K + [0],
+                )
             self._solvers[key] = (ca.nlpsol("plan", name, self.nlp, opts), time.perf_counter() - t0)
         return self._solvers[key]
 

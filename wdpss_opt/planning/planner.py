@@ -100,6 +100,8 @@ class Planner:
         st = solver.stats()
         out = {k: np.asarray(res[k].full()).ravel() for k in ("x", "g", "lam_g", "lam_x")}
         status = st.get("return_status", "unknown")
+        if not isinstance(status, str):  # fatrop: an integer flag
+            status = f"{st.get('unified_return_status', 'flag')} ({status})"
         stats = {
             "solver": self.solver_name,
             "status": status,
