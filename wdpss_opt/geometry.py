@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .errors import GeometryError
+from .fields import Fields, frozen, read_toml
 
 _TOP_KEYS = {
     "name",
@@ -32,12 +32,6 @@ _PLATFORM_KEYS = {"mass", "inertia", "com"}
 _ACTUATOR_KEYS = {"inertia", "damping", "tension_min", "tension_max"}
 _HOME_KEYS = {"position", "attitude_deg"}
 _WIRE_KEYS = {"base", "attach", "name"}
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -79,7 +73,7 @@ class Geometry:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
-                object.__setattr__(self, f.name, _frozen(v))
+                object.__setattr__(self, f.name, frozen(v))
         if not self.wire_names:
             names = tuple(f"wire {i + 1}" for i in range(self.base.shape[0]))
             object.__setattr__(self, "wire_names", names)
@@ -92,16 +86,7 @@ class Geometry:
     @classmethod
     def from_file(cls, path: str | Path) -> Geometry:
         """Read and validate a TOML geometry file."""
-        path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise GeometryError(path, "<file>", f"cannot be read ({exc.strerror})") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise GeometryError(path, "<file>", f"is not valid TOML ({exc})") from None
-        return from_dict(data, source=str(path))
+        return from_dict(read_toml(path, GeometryError), source=str(path))
 
     def with_reference(self, new_ref_body: np.ndarray) -> Geometry:
         """The same physical rig described with another body reference point.
@@ -119,124 +104,60 @@ class Geometry:
         )
 
 
-def _err(src: str, field: str, reason: str) -> GeometryError:
-    return GeometryError(src, field, reason)
-
-
-def _check_keys(src: str, where: str, table: Any, allowed: set[str], required: set[str]) -> None:
-    if not isinstance(table, dict):
-        raise _err(src, where, "must be a table")
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise _err(
-            src,
-            f"{where}.{unknown[0]}" if where else unknown[0],
-            f"unknown key (allowed: {', '.join(sorted(allowed))})",
-        )
-    missing = sorted(required - set(table))
-    if missing:
-        raise _err(src, f"{where}.{missing[0]}" if where else missing[0], "missing key")
-
-
-def _vector(src: str, field: str, value: Any, length: int) -> np.ndarray:
-    if isinstance(value, bool) or not isinstance(value, list | tuple):
-        raise _err(src, field, f"must be a list of {length} numbers")
-    if len(value) != length:
-        raise _err(src, field, f"must have {length} entries, has {len(value)}")
-    out = []
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise _err(src, field, f"entry {v!r} is not a number")
-        if not math.isfinite(v):
-            raise _err(src, field, f"entry {v!r} is not finite")
-        out.append(float(v))
-    return np.array(out)
-
-
-def _scalar(src: str, field: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _err(src, field, f"must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise _err(src, field, f"must be finite, got {value!r}")
-    return float(value)
-
-
-def _per_wire(src: str, field: str, value: Any, n: int) -> np.ndarray:
-    if isinstance(value, list | tuple):
-        return _vector(src, field, value, n)
-    return np.full(n, _scalar(src, field, value))
-
-
 def from_dict(data: dict[str, Any], source: str = "<memory>") -> Geometry:
     """Build a validated :class:`Geometry` from the parsed TOML structure."""
-    src = source
-    _check_keys(
-        src, "", data, _TOP_KEYS, {"name", "gravity", "platform", "actuators", "home", "wires"}
-    )
-    if not isinstance(data["name"], str):
-        raise _err(src, "name", "must be a string")
+    f = Fields(source, GeometryError)
+    f.keys("", data, _TOP_KEYS, _TOP_KEYS - {"description", "allow_repeated_wires"})
+    f.string("name", data["name"])
     plat, act, home = data["platform"], data["actuators"], data["home"]
-    _check_keys(src, "platform", plat, _PLATFORM_KEYS, {"mass", "inertia"})
-    _check_keys(src, "actuators", act, _ACTUATOR_KEYS, _ACTUATOR_KEYS)
-    _check_keys(src, "home", home, _HOME_KEYS, _HOME_KEYS)
+    f.keys("platform", plat, _PLATFORM_KEYS, {"mass", "inertia"})
+    f.keys("actuators", act, _ACTUATOR_KEYS, _ACTUATOR_KEYS)
+    f.keys("home", home, _HOME_KEYS, _HOME_KEYS)
     wires = data["wires"]
     if not isinstance(wires, list):
-        raise _err(src, "wires", "must be an array of tables ([[wires]])")
+        f.fail("wires", "must be an array of tables ([[wires]])")
     n = len(wires)
     if n < 7:
-        raise _err(src, "wires", f"a 6-DOF rig needs at least 7 wires, the file has {n}")
-    base, attach, names = [], [], []
+        f.fail("wires", f"a 6-DOF rig needs at least 7 wires, the file has {n}")
     for i, w in enumerate(wires):
-        _check_keys(src, f"wires[{i}]", w, _WIRE_KEYS, {"base", "attach"})
-        base.append(_vector(src, f"wires[{i}].base", w["base"], 3))
-        attach.append(_vector(src, f"wires[{i}].attach", w["attach"], 3))
-        names.append(str(w.get("name", f"wire {i + 1}")))
-    inertia_rows = plat["inertia"]
-    if not isinstance(inertia_rows, list) or len(inertia_rows) != 3:
-        raise _err(src, "platform.inertia", "must be a 3 x 3 list of rows")
-    inertia = np.array(
-        [_vector(src, f"platform.inertia[{k}]", r, 3) for k, r in enumerate(inertia_rows)]
-    )
+        f.keys(f"wires[{i}]", w, _WIRE_KEYS, {"base", "attach"})
+    rows = plat["inertia"]
+    if not isinstance(rows, list) or len(rows) != 3:
+        f.fail("platform.inertia", "must be a 3 x 3 list of rows")
     return Geometry(
         name=data["name"],
-        base=np.array(base),
-        attach=np.array(attach),
-        mass=_scalar(src, "platform.mass", plat["mass"]),
-        inertia=inertia,
-        com=_vector(src, "platform.com", plat.get("com", [0.0, 0.0, 0.0]), 3),
-        gravity=_vector(src, "gravity", data["gravity"], 3),
-        actuator_inertia=_per_wire(src, "actuators.inertia", act["inertia"], n),
-        actuator_damping=_per_wire(src, "actuators.damping", act["damping"], n),
-        tension_min=_per_wire(src, "actuators.tension_min", act["tension_min"], n),
-        tension_max=_per_wire(src, "actuators.tension_max", act["tension_max"], n),
+        base=np.array([f.vector(f"wires[{i}].base", w["base"], 3) for i, w in enumerate(wires)]),
+        attach=np.array(
+            [f.vector(f"wires[{i}].attach", w["attach"], 3) for i, w in enumerate(wires)]
+        ),
+        mass=f.number("platform.mass", plat["mass"]),
+        inertia=np.array([f.vector(f"platform.inertia[{k}]", r, 3) for k, r in enumerate(rows)]),
+        com=f.vector("platform.com", plat.get("com", [0.0, 0.0, 0.0]), 3),
+        gravity=f.vector("gravity", data["gravity"], 3),
+        actuator_inertia=f.per_item("actuators.inertia", act["inertia"], n),
+        actuator_damping=f.per_item("actuators.damping", act["damping"], n),
+        tension_min=f.per_item("actuators.tension_min", act["tension_min"], n),
+        tension_max=f.per_item("actuators.tension_max", act["tension_max"], n),
         home=np.concatenate(
             [
-                _vector(src, "home.position", home["position"], 3),
-                np.deg2rad(_vector(src, "home.attitude_deg", home["attitude_deg"], 3)),
+                f.vector("home.position", home["position"], 3),
+                np.deg2rad(f.vector("home.attitude_deg", home["attitude_deg"], 3)),
             ]
         ),
-        source=src,
-        wire_names=tuple(names),
-        allow_repeated_wires=_flag(src, "allow_repeated_wires", data.get("allow_repeated_wires")),
+        source=source,
+        wire_names=tuple(str(w.get("name", f"wire {i + 1}")) for i, w in enumerate(wires)),
+        allow_repeated_wires=f.flag("allow_repeated_wires", data.get("allow_repeated_wires")),
     )
-
-
-def _flag(src: str, field: str, value: Any) -> bool:
-    if value is None:
-        return False
-    if not isinstance(value, bool):
-        raise _err(src, field, f"must be true or false, got {value!r}")
-    return value
 
 
 def _validate(g: Geometry) -> None:
     """Physical checks shared by files and geometries built in code."""
-    src = g.source
+    f = Fields(g.source, GeometryError)
     n = g.base.shape[0] if g.base.ndim == 2 else 0
     if g.base.ndim != 2 or g.base.shape[1] != 3 or n < 7:
-        raise _err(src, "wires", f"need an (n >= 7, 3) array of base joints, got {g.base.shape}")
+        f.fail("wires", f"need an (n >= 7, 3) array of base joints, got {g.base.shape}")
     if g.attach.shape != g.base.shape:
-        raise _err(src, "wires", "base and attach arrays differ in shape")
+        f.fail("wires", "base and attach arrays differ in shape")
     for name, arr in [
         ("base", g.base),
         ("attach", g.attach),
@@ -246,25 +167,24 @@ def _validate(g: Geometry) -> None:
         ("platform.inertia", g.inertia),
     ]:
         if not np.all(np.isfinite(arr)):
-            raise _err(src, name, "contains non-finite numbers")
+            f.fail(name, "contains non-finite numbers")
     for i in range(n if not g.allow_repeated_wires else 0):
         for j in range(i):
             if np.array_equal(g.base[i], g.base[j]) and np.array_equal(g.attach[i], g.attach[j]):
-                raise _err(
-                    src,
+                f.fail(
                     f"wires[{i}]",
                     f"repeats wire {j + 1} (same base and attach); "
                     "set allow_repeated_wires = true to study such a rig anyway",
                 )
     if not (g.mass > 0 and math.isfinite(g.mass)):
-        raise _err(src, "platform.mass", f"must be positive, got {g.mass}")
+        f.fail("platform.mass", f"must be positive, got {g.mass}")
     inertia = g.inertia
     if inertia.shape != (3, 3):
-        raise _err(src, "platform.inertia", "must be 3 x 3")
+        f.fail("platform.inertia", "must be 3 x 3")
     if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-12 * max(1.0, np.abs(inertia).max())):
-        raise _err(src, "platform.inertia", "must be symmetric")
+        f.fail("platform.inertia", "must be symmetric")
     if np.linalg.eigvalsh(inertia).min() <= 0:
-        raise _err(src, "platform.inertia", "must be positive definite")
+        f.fail("platform.inertia", "must be positive definite")
     for name, arr in [
         ("actuators.inertia", g.actuator_inertia),
         ("actuators.damping", g.actuator_damping),
@@ -272,20 +192,19 @@ def _validate(g: Geometry) -> None:
         ("actuators.tension_max", g.tension_max),
     ]:
         if arr.shape != (n,):
-            raise _err(src, name, f"needs one value per wire ({n}), got shape {arr.shape}")
+            f.fail(name, f"needs one value per wire ({n}), got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
-            raise _err(src, name, "contains non-finite numbers")
+            f.fail(name, "contains non-finite numbers")
     if np.any(g.actuator_inertia < 0):
-        raise _err(src, "actuators.inertia", "must be >= 0")
+        f.fail("actuators.inertia", "must be >= 0")
     if np.any(g.actuator_damping < 0):
-        raise _err(src, "actuators.damping", "must be >= 0")
+        f.fail("actuators.damping", "must be >= 0")
     if np.any(g.tension_min < 0):
-        raise _err(src, "actuators.tension_min", "must be >= 0 (a wire can only pull)")
+        f.fail("actuators.tension_min", "must be >= 0 (a wire can only pull)")
     bad = np.nonzero(g.tension_min >= g.tension_max)[0]
     if bad.size:
         i = int(bad[0])
-        raise _err(
-            src,
+        f.fail(
             "actuators.tension_max",
             f"wire {i + 1}: tension_min {g.tension_min[i]} >= tension_max {g.tension_max[i]}",
         )
