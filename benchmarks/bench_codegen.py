@@ -14,6 +14,13 @@ per pose, ``wdpss_opt.tension`` (OSQP warm-started, polygon batched) and the pap
 ``wdpss_opt.control.PaperPD`` computes it. Aims (issue 6): lengths + structure matrix <= 1 us,
 PD step + tension solve <= 20 us.
 
+Baselines (issue 7: "Python for generated C"): every row's ``ratio_to_baseline`` is the speed-up
+over the Python per-pose call of the *same operation* (Python time / row time), listed in
+``extra["baseline_of_row"]``: lengths + A, lengths and forward dynamics against their
+``FastFunction`` call, every tension row against ``TensionSolver(solver="polygon").solve`` per
+pose (same algorithm as the C solver, A and gravity included), the PD rows against the Python PD
+step. The headline ``baseline`` row is the Python PD step.
+
     python -m benchmarks.bench_codegen [--quick]
 """
 
@@ -156,9 +163,11 @@ def _python_rows(robot: Robot, data: np.ndarray, repeats: int) -> dict:
     X, w = data[:, :6], data[:, 6:12]
     Xd, tau, X_ref, Xd_ref = data[:, 12:18], data[:, 18:26], data[:, 26:32], data[:, 32:38]
     f_ls = robot.functions["lengths_and_structure"]
+    f_l = robot.functions["lengths"]
     f_fd = robot.functions["forward_dynamics"]
-    fast_ls = FastFunction(f_ls)
+    fast_ls, fast_l, fast_fd = FastFunction(f_ls), FastFunction(f_l), FastFunction(f_fd)
     ts = TensionSolver(robot, solver="osqp")
+    ts_poly = TensionSolver(robot, solver="polygon")
     pd = FastFunction(paper_pd_function(robot, DEFAULT_KP, DEFAULT_KV, with_load=True))
     lo, hi = robot.tension_min, robot.tension_max
     zero = np.zeros(6)
@@ -172,9 +181,14 @@ def _python_rows(robot: Robot, data: np.ndarray, repeats: int) -> dict:
         "Python lengths + A, Function call": lambda: [f_ls(x) for x in X],
         "Python lengths + A, FastFunction": lambda: [fast_ls(x) for x in X],
         "Python lengths + A, batched map": lambda: robot.call("lengths_and_structure", X),
+        "Python lengths, FastFunction": lambda: [fast_l(x) for x in X],
         "Python forward dynamics, Function call": lambda: [
             f_fd(X[k], Xd[k], tau[k], w[k]) for k in range(n)
         ],
+        "Python forward dynamics, FastFunction": lambda: [
+            fast_fd(X[k], Xd[k], tau[k], w[k]) for k in range(n)
+        ],
+        "Python tension, polygon per pose": lambda: [ts_poly.solve(X[k], w[k]) for k in range(n)],
         "Python tension, OSQP warm-started": lambda: [ts.solve(X[k], w[k]) for k in range(n)],
         "Python tension, polygon batched": lambda: distribute_many(robot, X, w, solver="polygon"),
         "Python PD step (PaperPD way)": lambda: [pd_step(k) for k in range(n)],
@@ -194,6 +208,24 @@ _C_ROWS = {
     "pd_step": "C PD step (law + exact v)",
 }
 
+_PY_LS = "Python lengths + A, FastFunction"
+_PY_FD = "Python forward dynamics, FastFunction"
+_PY_TENSION = "Python tension, polygon per pose"
+_PY_PD = "Python PD step (PaperPD way)"
+
+
+def _baseline_of(label: str) -> str:
+    """The Python row of the same operation, per pose (see the module docstring)."""
+    if "lengths + A" in label:
+        return _PY_LS
+    if "lengths" in label:
+        return "Python lengths, FastFunction"
+    if "forward dynamics" in label:
+        return _PY_FD
+    if "tension" in label:
+        return _PY_TENSION
+    return _PY_PD
+
 
 def run(quick: bool = False) -> dict:
     robot = Robot.from_file(GEOMETRY)
@@ -206,9 +238,10 @@ def run(quick: bool = False) -> dict:
             med, lo, hi = values[key + "_ns"]
             rows[label] = {"median": med, "min": lo, "max": hi, "repeats": 3}
     rows.update(_python_rows(robot, data, 2 if quick else 5))
-    baseline = "Python PD step (PaperPD way)"
-    for r in rows.values():
-        r["ratio_to_baseline"] = rows[baseline]["median"] / r["median"]
+    baseline = _PY_PD
+    baseline_of_row = {label: _baseline_of(label) for label in rows}
+    for label, r in rows.items():
+        r["ratio_to_baseline"] = rows[baseline_of_row[label]]["median"] / r["median"]
     ls = rows["C lengths + A"]["median"] / 1e3
     step = (
         rows["C PD step (law + exact v)"]["median"]
@@ -221,7 +254,8 @@ def run(quick: bool = False) -> dict:
     }
     return {
         "name": "codegen",
-        "title": f"Generated C library vs Python, paper rig, {n} poses",
+        "title": f"Generated C library vs Python (ratio: speed-up over the Python call of the "
+        f"same operation), paper rig, {n} poses",
         "machine": machine(),
         "unit": "ns per call",
         "rows": rows,
@@ -239,11 +273,14 @@ def run(quick: bool = False) -> dict:
             },
         },
         "extra": {
+            "baseline_of_row": baseline_of_row,
             "feasible_records": values.get("feasible", [0])[0],
             "alternatives_vs_polygon_N": accuracy,
             "speedup_vs_python": {
-                "lengths + A (FastFunction)": rows["Python lengths + A, FastFunction"]["median"]
+                "lengths + A (FastFunction)": rows[_PY_LS]["median"]
                 / rows["C lengths + A"]["median"],
+                "tension (polygon per pose)": rows[_PY_TENSION]["median"]
+                / rows["C tension, distribute (A, gravity, polygon)"]["median"],
                 "tension (OSQP warm)": rows["Python tension, OSQP warm-started"]["median"]
                 / rows["C tension, distribute (A, gravity, polygon)"]["median"],
                 "PD step": rows[baseline]["median"] / rows["C PD step (law + exact v)"]["median"],
@@ -258,9 +295,12 @@ def main(argv: list[str]) -> None:
     res = run(quick="--quick" in argv)
     m = res["machine"]
     print(f"{res['title']} ({m['cpu']}, {m['cores']} cores)")
-    print(f"{'':<52}{'median ns':>12}{'min':>12}{'max':>12}")
+    print(f"{'':<52}{'median ns':>12}{'min':>12}{'max':>12}{'speed-up':>10}  vs")
     for name, r in res["rows"].items():
-        print(f"{name:<52}{r['median']:>12.1f}{r['min']:>12.1f}{r['max']:>12.1f}")
+        print(
+            f"{name:<52}{r['median']:>12.1f}{r['min']:>12.1f}{r['max']:>12.1f}"
+            f"{r['ratio_to_baseline']:>9.1f}x  {res['extra']['baseline_of_row'][name]}"
+        )
     for name, aim in res["aims"].items():
         print(f"aim {name}: {aim['value']:.3f} us, {'met' if aim['met'] else 'NOT met'}")
     print("alternatives vs the exact polygon solver:", res["extra"]["alternatives_vs_polygon_N"])
