@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PROBLEMS
 
 from wdpss_opt import sim
 from wdpss_opt.control import (
@@ -22,6 +23,7 @@ from wdpss_opt.control import (
     paper_pd_v_function,
 )
 from wdpss_opt.errors import InputError
+from wdpss_opt.rotations import rot_zyx_np
 
 qpsolvers = pytest.importorskip("qpsolvers")
 
@@ -149,7 +151,7 @@ def test_paper_pd_converges_to_a_set_point(robot):
 
 def test_paper_pd_larger_gains_smaller_sweep_error(robot):
     """The paper's claim: larger feedback gains give smaller errors along the sweep."""
-    ref = PitchRamp(math.radians(-45), math.radians(-15), rate=0.157, blend=0.5)
+    ref = PitchRamp(math.radians(-45), math.radians(-15), rate=0.157, ramp=0.5)
     errs = []
     for scale in (0.25, 1.0, 4.0):
         c = PaperPD(kp=np.array([400.0, 100.0]) * scale, kv=np.array([140.0, 40.0]) * scale**0.5)
@@ -157,3 +159,243 @@ def test_paper_pd_larger_gains_smaller_sweep_error(robot):
         errs.append(np.abs(res.attack_error()).max())
         assert res.slack_events == 0
     assert errs[0] > 1.5 * errs[1] > 2.25 * errs[2]
+
+
+# ---------------------------------------------------------------------------- the issue's aims
+@pytest.fixture(scope="module")
+def paper_setup():
+    from wdpss_opt.control.tracking import load_tracking
+
+    return load_tracking(PROBLEMS / "track_paper.toml")
+
+
+@pytest.fixture(scope="module")
+def robust_setup():
+    from wdpss_opt.control.tracking import load_tracking
+
+    return load_tracking(PROBLEMS / "track_paper_robust.toml")
+
+
+def _check_aim(res, limit_deg):
+    err = np.degrees(np.abs(res.attack_error()))
+    assert res.diverged_at is None
+    assert res.t[-1] >= 11.0  # the whole sweep
+    assert err.max() <= limit_deg, err.max()
+    assert res.slack_events == 0
+    assert res.within_limits(tol=0.0)  # at every substep boundary, no tolerance
+    assert res.failed_steps() == 0
+    return err.max()
+
+
+@pytest.mark.parametrize("name", ["ctc", "mpc"])
+def test_nominal_aim_on_the_paper_sweep(paper_setup, name):
+    """Nominal model: attack-angle error <= 0.05 deg, tensions within limits, no slack."""
+    from wdpss_opt.control.tracking import run
+
+    res = run(paper_setup, name, substeps=2)
+    assert _check_aim(res, 0.05) < 0.005  # measured ~2e-4 deg
+
+
+@pytest.mark.parametrize("name", ["ctc", "mpc"])
+def test_robust_aim_on_the_paper_sweep(robust_setup, name):
+    """1 mm attachment errors (controller model) and 0.05 deg pose noise: <= 0.5 deg."""
+    from wdpss_opt.control.tracking import run
+
+    assert robust_setup.controller_model() is not robust_setup.plant
+    assert robust_setup.sensor.attitude_noise == pytest.approx(math.radians(0.05))
+    res = run(robust_setup, name, substeps=2)
+    _check_aim(res, 0.5)
+
+
+def test_feed_forward_reproduces_the_reference_until_the_open_loop_instability(robot):
+    """Pure feed-forward (perfect model, no noise) follows the reference; the deviation then
+    grows at the unstable eigenvalue of the open loop under constant actuator forces."""
+    from wdpss_opt.control.ctc import FeedForward, reference_actuation_many
+    from wdpss_opt.control.mpc import _lin_function
+
+    ref = PitchRamp()
+    res = sim.simulate(robot, FeedForward(), ref, duration=4.0, rate=1000.0)
+    err = np.maximum(res.orientation_error(), res.position_error())
+    assert err[:2000].max() < 1e-7  # rad and m, the first 2 s
+    # growth rate of the deviation between 2.5 and 4 s vs the linearisation's eigenvalue
+    k = np.arange(2500, 4000)
+    slope = np.polyfit(res.t[k], np.log(err[k]), 1)[0]
+    X, Xd, _, _ = ref.sample(3.25)
+    U, ok = reference_actuation_many(robot, ref, np.array([3.25]))
+    Fq, Fqd, *_ = (np.asarray(o) for o in _lin_function(robot)(X, Xd, U[0], np.zeros(6)))
+    lam = np.linalg.eigvals(np.block([[np.zeros((6, 6)), np.eye(6)], [Fq, Fqd]])).real.max()
+    assert lam > 1.0
+    assert slope == pytest.approx(lam, rel=0.1)
+
+
+@pytest.fixture(scope="module")
+def paper_plan():
+    from wdpss_opt.planning import plan
+
+    return plan(PROBLEMS / "sweep_paper.toml")
+
+
+def test_feed_forward_reproduces_the_planners_trajectory(robot, paper_plan):
+    """Replaying the plan's tau (perfect model, zero noise) gives the plan's states at its
+    interval boundaries, to the planner's own accuracy (1e-3 deg, 1e-5 m per interval)."""
+    from wdpss_opt.control import PlanReference
+    from wdpss_opt.control.ctc import ComputedTorque, FeedForward
+
+    ref = PlanReference(paper_plan)
+    res = sim.simulate(robot, FeedForward(), ref, duration=0.6, rate=1000.0)
+    k = np.round(paper_plan.t[1:6] * 1000).astype(int)
+    att = np.degrees(np.abs(res.X[k, 3:] - paper_plan.X[1:6, 3:])).max()
+    pos = np.abs(res.X[k, :3] - paper_plan.X[1:6, :3]).max()
+    assert att < 5e-3 and pos < 5e-5
+    # with feedback the plan is tracked (3 s: past the ramp, where FF alone has drifted away)
+    res = sim.simulate(robot, ComputedTorque(), ref, duration=3.0, rate=1000.0, substeps=2)
+    assert np.degrees(np.abs(res.attack_error()).max()) < 0.01
+    assert res.slack_events == 0 and res.within_limits(tol=0.0)
+
+
+def test_mpc_keeps_tensions_within_hard_limits_where_lqr_would_not(robot):
+    """5 cm / 10 deg initial error, 25 N tension ceiling: the same weights without constraints
+    (the LQR law u_ref - K dx) slacken wires and pull far above 25 N; the MPC holds the limits
+    at every substep and converges."""
+    import dataclasses
+
+    from wdpss_opt.control.mpc import MPC, wrap_angles_pose
+    from wdpss_opt.model import Robot
+
+    class LQR(MPC):
+        name = "lqr"
+
+        def _step(self, t, X, Xd):
+            j = min(int(round(t / self.dt)), self._Xr.shape[0] - self.H - 1)
+            dx0 = np.r_[wrap_angles_pose(X - self._Xr[j]), Xd - self._Xdr[j]]
+            return self._U[j] - self._K_lqr @ dx0
+
+    r25 = Robot(dataclasses.replace(robot.geometry, tension_max=np.full(8, 25.0)))
+    X0 = r25.home + np.r_[0.0, 0.0, 0.05, 0.0, math.radians(10.0), 0.0]
+    q = (1e4, 1e4, 1.0, 1.0)
+    kw = dict(X0=X0, rate=1000.0, substeps=2)
+    lqr = sim.simulate(r25, LQR(q=q), SetPoint(r25.home, 0.5), **kw)
+    assert lqr.slack_events > 0 and lqr.tension_hi.max() > 50.0
+    res = sim.simulate(r25, MPC(q=q, margin=0.5), SetPoint(r25.home, 0.5), **kw)
+    assert res.slack_events == 0
+    assert res.within_limits(tol=0.0)
+    assert res.tensions.max() > 24.0  # the ceiling was active
+    assert np.degrees(res.orientation_error()[-1]) < 0.01
+
+
+# ---------------------------------------------------------------------------- table, files, CLI
+def test_table1_of_the_reference_itself_is_exact(robot):
+    """A 'plant' that is the reference: achieved = desired at the 10 points (interpolation)."""
+    from wdpss_opt.control.tracking import paper_table1, table1
+
+    ref = PitchRamp()
+    t = np.arange(0, ref.duration + 1e-3, 1e-3)
+    X = ref.sample(t)[0]
+    res = sim.SimResult(
+        "ref",
+        t,
+        X,
+        rot_zyx_np(X[:, 3:]),
+        np.zeros((t.size, 6)),
+        X,
+        np.zeros((t.size, 8)),
+        np.zeros((t.size, 8)),
+        np.zeros((t.size, 8)),
+        np.zeros((t.size, 8)),
+        np.zeros(t.size),
+        np.full(t.size, "ok"),
+        [],
+        0,
+        robot.tension_min,
+        robot.tension_max,
+    )
+    tab = table1({"ref": res}, ref)
+    np.testing.assert_allclose(tab.rows["ref"], np.arange(-45, 46, 10), atol=2e-5)
+    bd, beta = paper_table1()
+    np.testing.assert_array_equal(bd, np.arange(-45, 46, 10))
+    np.testing.assert_array_equal(beta, [-43, -36, -20, -17, -2, 3, 12, 23, 31, 40])
+    e = np.abs(beta - bd)
+    assert e.mean() == pytest.approx(2.9) and e.max() == 5
+    assert "paper" in tab.format() and "mean|e|" in tab.format()
+
+
+def test_reference_matches_the_planners(robot):
+    from wdpss_opt.control import from_scenario
+    from wdpss_opt.scenario import load_scenario
+
+    sc = load_scenario(PROBLEMS / "sweep_paper.toml")
+    ref = from_scenario(sc)
+    t = np.linspace(0, ref.duration, 2001)
+    np.testing.assert_allclose(ref.angle_at(t), sc.sweep.reference(t), atol=1e-14)
+    h = 1e-6
+    X, Xd, Xdd, _ = ref.sample(t[1:-1])
+    fd1 = (ref.sample(t[1:-1] + h)[0] - ref.sample(t[1:-1] - h)[0]) / (2 * h)
+    fd2 = (ref.sample(t[1:-1] + h)[1] - ref.sample(t[1:-1] - h)[1]) / (2 * h)
+    np.testing.assert_allclose(Xd, fd1, atol=1e-8)
+    np.testing.assert_allclose(Xdd, fd2, atol=1e-7)
+
+
+def test_tracking_file_errors(tmp_path):
+    from wdpss_opt.control.tracking import load_tracking
+    from wdpss_opt.errors import ScenarioError
+
+    good = (PROBLEMS / "track_paper.toml").read_text()
+    cases = {
+        "typo": good.replace("[simulation]", "[simulation]\nrate = 5"),
+        "ctrl": good.replace('"mpc"]', '"lqr"]'),
+        "gain": good.replace("horizon = 20", "horizon = 0"),
+        "noise": good + "\n[sensor]\nattitude_noise_deg = -1\n",
+    }
+    fields = {
+        "typo": "simulation.rate",
+        "ctrl": "controllers",
+        "gain": "mpc",
+        "noise": "attitude_noise",
+    }
+    for key, text in cases.items():
+        p = tmp_path / f"{key}.toml"
+        p.write_text(text.replace('"sweep_paper.toml"', f'"{PROBLEMS / "sweep_paper.toml"}"'))
+        with pytest.raises(ScenarioError, match=fields[key]):
+            load_tracking(p)
+    setup = load_tracking(PROBLEMS / "sweep_paper.toml")  # a planner scenario works directly
+    assert setup.controllers == ("paper-pd", "pd-qp", "ctc", "mpc")
+
+
+def test_cli_track_writes_the_npz(tmp_path):
+    from wdpss_opt.cli import main
+
+    out = tmp_path / "run.npz"
+    rc = main(
+        [
+            "track",
+            str(PROBLEMS / "track_paper.toml"),
+            "--controller",
+            "pd-qp",
+            "--duration",
+            "0.2",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert rc == 0
+    z = np.load(out)
+    assert z["t"].shape == (200,) and z["X"].shape == (200, 6) and z["tau"].shape == (200, 8)
+    assert z["X_ref"].shape == (200, 6) and z["tensions"].shape == (200, 8)
+    assert int(z["slack_events"]) == 0
+    np.testing.assert_allclose(z["t"][1] - z["t"][0], 1e-3)
+    assert main(["track", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_monte_carlo_through_an_executor_matches_serial():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from wdpss_opt.control.tracking import monte_carlo
+
+    kw = dict(attach_mm=1.0, attitude_noise_deg=0.05, duration=0.3, progress=False)
+    serial = monte_carlo(PROBLEMS / "track_paper.toml", "ctc", 2, **kw)
+    with ThreadPoolExecutor(2) as ex:
+        par = monte_carlo(PROBLEMS / "track_paper.toml", "ctc", 2, executor=ex, **kw)
+    assert [s["max_attack_error_deg"] for s in serial] == [p["max_attack_error_deg"] for p in par]
+    assert serial[0]["max_attack_error_deg"] != serial[1]["max_attack_error_deg"]  # new draws
+    assert all(s["slack_events"] == 0 for s in serial)

@@ -63,6 +63,7 @@ __all__ = [
     "so3_log",
     "so3_exp",
     "attack_angle",
+    "rotation_angle",
     "euler_rates",
 ]
 
@@ -126,12 +127,25 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     if th < math.pi - 1e-4:
         return vee * th / math.sin(th)
     # Near pi: axis from the symmetric part.
-    B = 0.5 * (R + np.eye(3))
+    B = 0.25 * (R + R.T) + 0.5 * np.eye(3)  # = a a^T + O(1 + cos th)
     k = int(np.argmax(np.diag(B)))
     axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
     if np.dot(axis, vee) < 0:
         axis = -axis
     return axis * th
+
+
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """Angle (rad, in [0, pi]) of rotations (3, 3) or (N, 3, 3): ``atan2(|vee(R - R^T)| / 2,
+    (tr R - 1) / 2)``, accurate for tiny angles (unlike ``arccos``)."""
+    R = np.asarray(R, dtype=float)
+    vee = np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = 0.5 * np.linalg.norm(vee, axis=-1)
+    c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
+    return np.arctan2(s, c)
 
 
 def attack_angle(R: np.ndarray) -> np.ndarray:
@@ -442,22 +456,40 @@ class Plant:
 
     # .............................................................................. events
     def _resolve(self, tau: np.ndarray, w_ext: np.ndarray) -> None:
-        """Make the mask consistent at the current state (slack and re-tension events)."""
+        """Make the taut/slack mask consistent at the current state (events recorded).
+
+        Slack wires whose gap has closed re-tension first (impulse). Then the complementarity
+        problem of the wires that are taut or just touching (gap 0, same speed) is solved by
+        Murty's least-index principal pivoting, which terminates because the map from wire
+        forces to wire accelerations is positive definite: a taut wire needs ``t >= 0``, a wire
+        that goes slack needs its would-be tension ``tau + m l_ddot + b l_dot <= 0`` (its drum
+        then pays out faster than the joint moves away, so the gap opens).
+        """
+        if not self.unilateral:
+            return
         n = self.n
-        if self.unilateral and np.any(self.s == 0):
+        if np.any(self.s == 0):
             gap = self.x[18 : 18 + n] - self._lr(self.x)[0]
-            for i in np.nonzero((self.s == 0) & (gap <= 0.0))[0]:
+            for i in np.nonzero((self.s == 0) & (gap < 0.0))[0]:
                 self._retension(int(i))
-        for _ in range(n + 1):
-            x = self.x
+        s0 = self.s.copy()
+        touching = np.zeros(n, dtype=bool)  # slackened at this instant (gap 0, speeds equal)
+        x = self.x
+        for _ in range(4 * 2 ** min(n, 10)):
             _, t_all, _ = self._dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, self.s)
-            neg = (self.s == 1) & (t_all < 0.0)
-            if not np.any(neg) or not self.unilateral:
-                return
-            for i in np.nonzero(neg)[0]:
-                self.events.append(SlackEvent(self.t, int(i), "slack", float(t_all[i])))
-            self._sync_drums(neg)
-            self.s = np.where(neg, 0.0, self.s)
+            viol = ((self.s == 1) & (t_all < 0.0)) | (touching & (self.s == 0) & (t_all > 0.0))
+            if not np.any(viol):
+                break
+            i = int(np.argmax(viol))
+            if self.s[i] == 1:
+                self.s[i] = 0.0
+                touching[i] = True
+                self._sync_drums(np.arange(n) == i)
+            else:
+                self.s[i] = 1.0
+        for i in np.nonzero((s0 == 1) & (self.s == 0))[0]:
+            _, t_all, _ = self._dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, s0)
+            self.events.append(SlackEvent(self.t, int(i), "slack", float(t_all[i])))
 
     def _retension(self, i: int) -> None:
         """Inelastic impulse that makes slack wire i taut again (drum and joint speeds match)."""
@@ -495,7 +527,7 @@ class Plant:
         taut = self.s == 1
         ok = not np.any(T[taut, :] < 0.0)
         if self.unilateral:
-            ok = ok and not np.any(G[~taut, :] <= 0.0)
+            ok = ok and not np.any(G[~taut, :] < 0.0)
         elif not ok:
             self.negative_tension_steps += 1  # bilateral rods: counted, never hidden
             ok = True
@@ -695,10 +727,8 @@ class SimResult:
         return (d + np.pi) % (2 * np.pi) - np.pi
 
     def orientation_error(self) -> np.ndarray:
-        """SO(3) error angle |log(R_ref^T R)| (rad) per period."""
-        Rr = self.R_ref
-        c = (np.einsum("kij,kij->k", Rr, self.R) - 1.0) / 2.0
-        return np.arccos(np.clip(c, -1.0, 1.0))
+        """SO(3) error angle |log(R_ref^T R)| (rad) per period (atan2 form, exact when small)."""
+        return rotation_angle(np.einsum("kji,kjl->kil", self.R_ref, self.R))
 
     def position_error(self) -> np.ndarray:
         """|p - p_ref| (m) per period."""
@@ -868,5 +898,4 @@ def _diverged(X: np.ndarray, R: np.ndarray, X_ref: np.ndarray, limit: float) -> 
         return True
     if np.linalg.norm(X[:3] - X_ref[:3]) > limit:
         return True
-    c = 0.5 * (np.trace(rot_zyx_np(X_ref[3:]).T @ R) - 1.0)
-    return math.acos(min(1.0, max(-1.0, c))) > limit
+    return float(rotation_angle(rot_zyx_np(X_ref[3:]).T @ R)) > limit

@@ -20,8 +20,13 @@ du_k' R du_k`` subject to ``dx_0 = x_meas - x_ref,0`` (angles wrapped), the dyna
 tension rows. P is the discrete LQR (DARE) cost of the first linearisation. The constraint matrix
 keeps one sparsity pattern (dense blocks, explicit zeros kept) and is updated with ``Ax`` every
 period; OSQP is warm-started from the previous solution shifted by one period. The first input
-``u_ref,0 + du_0`` is applied. If OSQP does not return a solution, the LQR law
-``u_ref,0 - K dx_0`` is applied and ``status`` says why.
+``u_ref,0 + du_0`` is applied, after an exact check of its tensions at the measured state (the QP
+meets its constraints only to OSQP's tolerance; a violating input is projected onto the limits
+with a small QP). The first stage starts at the measured state: its dynamics and
+tensions are evaluated exactly there each period (both are affine in tau), so the first input's
+tensions are the model's, not a linearisation's. If OSQP does not converge within ``max_iter``,
+its last iterate (or the LQR law ``u_ref,0 - K dx_0`` if it has none) is projected onto the exact
+tension limits at the measured state (a small QP), so the limits hold anyway; ``status`` says so.
 """
 
 from __future__ import annotations
@@ -33,8 +38,10 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+from scipy.optimize import lsq_linear
 
 from ..errors import InputError
+from ..sim import FastFunction
 from .base import Controller, wrap_angles
 from .ctc import reference_actuation_many
 
@@ -75,7 +82,14 @@ def _functions(robot) -> dict[str, ca.Function]:
             ["X", "Xd", "tau", "w"],
             ["f", "t"],
         )
-        fns = {"lin": lin, "eval": ev}
+        tu = ca.Function(
+            "mpc_tu",
+            [X, Xd, tau, w],
+            [ca.densify(ca.jacobian(t, tau))],
+            ["X", "Xd", "tau", "w"],
+            ["Tu"],
+        )
+        fns = {"lin": lin, "eval": ev, "tu": tu}
         _LIN_CACHE[robot] = fns
     return fns
 
@@ -169,6 +183,8 @@ class MPC(Controller):
         self._linearise(K)
         self._build_qp()
         self._K_lqr = self._lqr_gain()
+        self._eval = FastFunction(_eval_function(self.model))
+        self._eval_tu = FastFunction(_functions(self.model)["tu"])
         self._z = self._y = None
         self._j_matrix = None
 
@@ -279,20 +295,33 @@ class MPC(Controller):
             [np.ones((H, 6)), Fq, Fqd, Fu, np.ones((H, 6)), -np.ones((H, 6)), np.full((H, 6), -dt)],
             axis=1,
         ).ravel()
-        ten = np.concatenate(
-            [self._Tq[s].reshape(H, -1), self._Tqd[s].reshape(H, -1), self._Tu[s].reshape(H, -1)],
-            axis=1,
-        ).ravel()
+        Tq, Tqd = self._Tq[s].reshape(H, -1), self._Tqd[s].reshape(H, -1)
+        ten = np.concatenate([Tq, Tqd, self._Tu[s].reshape(H, -1)], axis=1).ravel()
         self._coo[:_NX] = 1.0
         self._coo[_NX : _NX + dyn.size] = dyn
         self._coo[_NX + dyn.size :] = ten
 
-    def _bounds(self, j: int, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(
+        self, j: int, dx0: np.ndarray, f0: np.ndarray | None = None, t0: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds for the window at grid j; f0, t0: forward dynamics and tensions at the
+        measured state under u_ref,j (exact first stage; None: the reference's own)."""
         H = self.H
         s = slice(j, j + H)
-        eq = np.concatenate([self._dv[s], self._dq[s]], axis=1).ravel()
-        tl = (self._lo - self._tref[s]).ravel()
-        tu = (self._hi - self._tref[s]).ravel()
+        dv = self._dv[s].copy()
+        tref = self._tref[s].copy()
+        if f0 is not None:
+            # Exact first stage: the matrix's stage-0 state blocks (grid jm) act on the fixed
+            # dx_0; move their product to the right-hand side and put the exact values there.
+            jm = j if self._j_matrix is None else self._j_matrix
+            dq0, dqd0 = dx0[:6], dx0[6:]
+            lin_f = self._Fq[jm] @ dq0 + self._Fqd[jm] @ dqd0
+            lin_t = self._Tq[jm] @ dq0 + self._Tqd[jm] @ dqd0
+            dv[0] = self._Xdr[j] + self.dt * (f0 - lin_f) - self._Xdr[j + 1]
+            tref[0] = t0 - lin_t
+        eq = np.concatenate([dv, self._dq[s]], axis=1).ravel()
+        tl = (self._lo - tref).ravel()
+        tu = (self._hi - tref).ravel()
         return np.r_[dx0, eq, tl], np.r_[dx0, eq, tu]
 
     def _discrete(self, j: int) -> tuple[np.ndarray, np.ndarray]:
@@ -319,13 +348,16 @@ class MPC(Controller):
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         j = min(int(round(t / self.dt)), self._Xr.shape[0] - self.H - 1)
         dx0 = np.r_[wrap_angles_pose(X - self._Xr[j]), Xd - self._Xdr[j]]
-        lb, ub = self._bounds(j, dx0)
-        if self._j_matrix is None or j - self._j_matrix >= self.lin_every or j < self._j_matrix:
+        f0, t0 = (a.copy() for a in self._eval(X, Xd, self._U[j], self._load(t, X)))
+        refresh = self._j_matrix is None or not (0 <= j - self._j_matrix < self.lin_every)
+        if refresh:
             # Jacobians change every lin_every periods: refresh the matrix (and OSQP's
             # factorisation) then, with the blocks of the window starting now.
             self._assemble(j)
-            self._osqp.update(Ax=self._coo[self._perm], l=lb, u=ub)
             self._j_matrix = j
+        lb, ub = self._bounds(j, dx0, f0, t0)
+        if refresh:
+            self._osqp.update(Ax=self._coo[self._perm], l=lb, u=ub)
         else:
             self._osqp.update(l=lb, u=ub)
         if self._z is not None:
@@ -334,13 +366,42 @@ class MPC(Controller):
         self.iterations = int(res.info.iter)
         z = np.asarray(res.x, dtype=float)
         nxv = self._dims[2]
-        if res.info.status_val in (1, 2) and np.all(np.isfinite(z)):
+        if res.info.status_val == 1 and np.all(np.isfinite(z)):
             self._z, self._y = z, np.asarray(res.y, dtype=float)
-            self.status = "ok" if res.info.status_val == 1 else "mpc: solved inaccurate"
-            return self._U[j] + z[nxv : nxv + self.n]
-        self._z = None
-        self.status = f"mpc: {res.info.status}, LQR fallback"
-        return self._U[j] - self._K_lqr @ dx0
+            du, ok = self._project(X, Xd, j, t, z[nxv : nxv + self.n], t0)
+            self.status = "ok" if ok else "mpc: tension projection failed"
+            return self._U[j] + du
+        # Not converged: take OSQP's last iterate (or the LQR law) and project its first input
+        # onto the exact tension limits at the measured state, so the hard limits still hold.
+        if np.all(np.isfinite(z)):
+            du, how = z[nxv : nxv + self.n], "last iterate"
+            self._z, self._y = z, np.asarray(res.y, dtype=float)
+        else:
+            du, how = -self._K_lqr @ dx0, "LQR"
+            self._z = self._y = None
+        du, ok = self._project(X, Xd, j, t, du, t0)
+        self.status = f"mpc: {res.info.status}, {how} projected on the tension limits" + (
+            "" if ok else " (projection failed)"
+        )
+        return self._U[j] + du
+
+    def _project(self, X, Xd, j, t, du, t0) -> tuple[np.ndarray, bool]:
+        """Nearest du with t_min <= t(X, Xd, u_ref + du) <= t_max (tension is affine in tau)."""
+        w = self._load(t, X)
+        t_c = self._eval(X, Xd, self._U[j] + du, w)[1]
+        if np.all(t_c >= self._lo - 1e-9) and np.all(t_c <= self._hi + 1e-9):
+            return du, True
+        Tu = self._eval_tu(X, Xd, self._U[j], w)[0].reshape(self.n, self.n, order="F")
+        # In tension space: t = t0 + Tu du exactly, so min |du - du_c| over lo <= t <= hi is a
+        # bounded least-squares problem in t (BVLS, exact active set).
+        B = np.linalg.inv(Tu)
+        r = lsq_linear(B, du + B @ t0, bounds=(self._lo, self._hi), method="bvls")
+        x = B @ (r.x - t0)
+        if r.success and np.all(np.isfinite(x)):
+            t_p = self._eval(X, Xd, self._U[j] + x, w)[1]
+            if np.all(t_p >= self._lo - 1e-6) and np.all(t_p <= self._hi + 1e-6):
+                return x, True
+        return du, False
 
     def _shift_dual(self, y: np.ndarray) -> np.ndarray:
         H, n = self.H, self.n

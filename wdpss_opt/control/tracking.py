@@ -411,7 +411,8 @@ def summarise(res: SimResult, reference: Any = None) -> dict[str, Any]:
         "diverged_at": res.diverged_at,
         "controller_us_median": float(1e6 * np.median(res.controller_time)),
     }
-    if reference is not None and hasattr(reference, "time_of") and res.diverged_at is None:
+    complete = res.t.size and res.t[-1] >= reference.duration - 1e-9 if reference else False
+    if complete and hasattr(reference, "time_of") and res.diverged_at is None:
         tab = table1({"run": res}, reference)
         err = tab.rows["run"] - tab.beta_d
         out["table1_deg"] = tab.rows["run"].round(6).tolist()
