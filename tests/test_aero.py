@@ -380,8 +380,8 @@ BAD = [
         "lateral.CY",
         "unequal length",
     ),
-    ("CD = [0.441,", "CD = [nan,", "longitudinal.CD[0]", "finite"),
-    ("Cn = [0.0237,", "Cn = [inf,", "lateral.Cn[0]", "finite"),
+    ("CD = [0.441,", "CD = [nan,", "longitudinal.CD", "finite"),
+    ("Cn = [0.0237,", "Cn = [inf,", "lateral.Cn", "finite"),
     (
         "area_full_m2 = 56.49",
         "area_full_m2 = 0.0",
@@ -394,7 +394,7 @@ BAD = [
         "reference.area_full_m2",
         "reference area must be positive",
     ),
-    ("scale = 40.0", "scale = 0", "reference.scale", "positive"),
+    ("scale = 40.0", "scale = 0", "reference.scale", "must be > 0"),
     ('beta_law = "linear"', 'beta_law = "cubic"', "lateral.beta_law", "unknown law"),
     (
         'method = "viterna-corrigan"',
@@ -407,9 +407,9 @@ BAD = [
         "moment_reference_m = [0.0, 0.0, 0.0]",
         "moment_reference_m = [0.0, 0.0]",
         "reference.moment_reference_m",
-        "3 values",
+        "must have 3 entries",
     ),
-    ("CL = [-0.997,", 'CL = ["x",', "longitudinal.CL[0]", "must be a number"),
+    ("CL = [-0.997,", 'CL = ["x",', "longitudinal.CL", "entry 'x' is not a number"),
     (
         "alpha_deg = [-20.0, -10.0, 0.0",
         "alpha_deg = [-95.0, -10.0, 0.0",

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -35,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import AeroDataError, InputError
+from .fields import Fields, frozen, read_toml
 from .rotations import rot_zyx_np, rot_zyx_sym
 
 __all__ = ["AeroModel", "default_data_file", "plot_coefficients"]
@@ -68,12 +68,6 @@ _SCHEMA: dict[str, tuple[set[str], set[str]]] = {
 def default_data_file() -> Path:
     """Path of the shipped F-15 coefficient file."""
     return Path(str(resources.files("wdpss_opt").joinpath("data", "f15_aero.toml")))
-
-
-def _frozen(a: Any) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -126,7 +120,7 @@ class AeroModel:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, (list, tuple, np.ndarray)):
-                object.__setattr__(self, f.name, _frozen(v))
+                object.__setattr__(self, f.name, frozen(v))
         _validate(self)
 
     # ------------------------------------------------------------------ construction
@@ -135,15 +129,7 @@ class AeroModel:
     def from_file(cls, path: str | Path | None = None) -> AeroModel:
         """Read and validate a TOML coefficient file (``None``: the shipped F-15 table)."""
         path = default_data_file() if path is None else Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise AeroDataError(path, "<file>", f"cannot be read ({exc.strerror})") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise AeroDataError(path, "<file>", f"is not valid TOML ({exc})") from None
-        return _from_dict(data, str(path))
+        return _from_dict(read_toml(path, AeroDataError), str(path))
 
     # ------------------------------------------------------------------ derived quantities
 
@@ -472,84 +458,47 @@ def _validate(m: AeroModel) -> None:
             )
 
 
-def _check_section(src: str, where: str, table: Any) -> None:
+def _check_section(f: Fields, where: str, table: Any) -> None:
     required, optional = _SCHEMA[where]
-    label = where or "<top level>"
-    if not isinstance(table, dict):
-        raise AeroDataError(src, label, "must be a table")
-    for key in table:
-        if key not in required | optional:
-            valid = ", ".join(sorted(required | optional))
-            name = f"{where}.{key}" if where else key
-            raise AeroDataError(src, name, f"unknown key (valid keys: {valid})")
-    for key in sorted(required):
-        if key not in table:
-            raise AeroDataError(src, f"{where}.{key}" if where else key, "missing key")
+    f.keys(where, table, required | optional, required)
     for key in _TEXT & table.keys():
-        if not isinstance(table[key], str):
-            raise AeroDataError(src, f"{where}.{key}" if where else key, "must be a string")
-
-
-def _number(src: str, field: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise AeroDataError(src, field, f"must be a number, got {v!r}")
-    if not math.isfinite(v):
-        raise AeroDataError(src, field, f"must be finite, got {v!r}")
-    return float(v)
-
-
-def _numbers(src: str, field: str, v: Any, n: int | None = None) -> np.ndarray:
-    if not isinstance(v, list):
-        raise AeroDataError(src, field, f"must be a list of numbers, got {v!r}")
-    out = np.array([_number(src, f"{field}[{i}]", x) for i, x in enumerate(v)], dtype=float)
-    if n is not None and out.shape[0] != n:
-        raise AeroDataError(src, field, f"must have {n} values, got {out.shape[0]}")
-    return out
-
-
-def _string(src: str, field: str, v: Any) -> str:
-    if not isinstance(v, str):
-        raise AeroDataError(src, field, f"must be a string, got {v!r}")
-    return v
+        f.string(f.join(where, key), table[key])
 
 
 def _from_dict(data: dict[str, Any], src: str) -> AeroModel:
-    _check_section(src, "", data)
+    f = Fields(src, AeroDataError)
+    _check_section(f, "", data)
     for sec in ("reference", "air", "longitudinal", "lateral", "extrapolation"):
-        _check_section(src, sec, data[sec])
+        _check_section(f, sec, data[sec])
     ref, air = data["reference"], data["air"]
     lon, lat, ext = data["longitudinal"], data["lateral"], data["extrapolation"]
-    scale = _number(src, "reference.scale", ref["scale"])
-    if scale <= 0:
-        raise AeroDataError(src, "reference.scale", f"must be positive, got {scale:g}")
+    scale = f.number("reference.scale", ref["scale"], lo=0, strict_lo=True)
     full = {}
     for key in ("area_full_m2", "span_full_m", "chord_full_m"):
-        full[key] = _number(src, f"reference.{key}", ref[key])
+        full[key] = f.number(f"reference.{key}", ref[key])
         if full[key] <= 0:
             reason = "reference area must be positive" if key == "area_full_m2" else "positive"
-            raise AeroDataError(src, f"reference.{key}", f"{reason}, got {full[key]:g}")
+            f.fail(f"reference.{key}", f"{reason}, got {full[key]:g}")
     return AeroModel(
-        name=_string(src, "name", data["name"]),
+        name=f.string("name", data["name"]),
         area=full["area_full_m2"] / scale**2,
         span=full["span_full_m"] / scale,
         chord=full["chord_full_m"] / scale,
-        moment_reference=_numbers(
-            src, "reference.moment_reference_m", ref["moment_reference_m"], 3
-        ),
-        air_density=_number(src, "air.density_kg_m3", air["density_kg_m3"]),
-        alpha_deg=_numbers(src, "longitudinal.alpha_deg", lon["alpha_deg"]),
-        CL=_numbers(src, "longitudinal.CL", lon["CL"]),
-        CD=_numbers(src, "longitudinal.CD", lon["CD"]),
-        Cm=_numbers(src, "longitudinal.Cm", lon["Cm"]),
-        lateral_alpha_deg=_numbers(src, "lateral.alpha_deg", lat["alpha_deg"]),
-        CY=_numbers(src, "lateral.CY", lat["CY"]),
-        Cl=_numbers(src, "lateral.Cl", lat["Cl"]),
-        Cn=_numbers(src, "lateral.Cn", lat["Cn"]),
-        lateral_beta_deg=_number(src, "lateral.beta_deg", lat["beta_deg"]),
-        beta_law=_string(src, "lateral.beta_law", lat["beta_law"]),
-        cd_max_positive=_number(src, "extrapolation.cd_max_positive", ext["cd_max_positive"]),
-        cd_max_negative=_number(src, "extrapolation.cd_max_negative", ext["cd_max_negative"]),
-        extrapolation=_string(src, "extrapolation.method", ext["method"]),
+        moment_reference=f.vector("reference.moment_reference_m", ref["moment_reference_m"], 3),
+        air_density=f.number("air.density_kg_m3", air["density_kg_m3"]),
+        alpha_deg=f.vector("longitudinal.alpha_deg", lon["alpha_deg"]),
+        CL=f.vector("longitudinal.CL", lon["CL"]),
+        CD=f.vector("longitudinal.CD", lon["CD"]),
+        Cm=f.vector("longitudinal.Cm", lon["Cm"]),
+        lateral_alpha_deg=f.vector("lateral.alpha_deg", lat["alpha_deg"]),
+        CY=f.vector("lateral.CY", lat["CY"]),
+        Cl=f.vector("lateral.Cl", lat["Cl"]),
+        Cn=f.vector("lateral.Cn", lat["Cn"]),
+        lateral_beta_deg=f.number("lateral.beta_deg", lat["beta_deg"]),
+        beta_law=f.string("lateral.beta_law", lat["beta_law"]),
+        cd_max_positive=f.number("extrapolation.cd_max_positive", ext["cd_max_positive"]),
+        cd_max_negative=f.number("extrapolation.cd_max_negative", ext["cd_max_negative"]),
+        extrapolation=f.string("extrapolation.method", ext["method"]),
         scale=scale,
         source=src,
     )
