@@ -350,3 +350,16 @@ def test_cli_plan(tmp_path, capsys):
         ]
     )
     assert rc == 2 and "--wind" in capsys.readouterr().err
+
+
+def test_docs_worked_example_runs(monkeypatch, capsys):
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.chdir(root)
+    code = re.findall(
+        r"```python\n(.*?)```", (root / "docs" / "planning.md").read_text(), flags=re.S
+    )[0]
+    exec(compile(code, "docs/planning.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "11.005 s" in out and "at 0.2 rad/s: 8.854 s" in out  # pi/2 / 0.2 + 1 s

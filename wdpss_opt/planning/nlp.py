@@ -300,15 +300,29 @@ class NLP:
 
     # ------------------------------------------------------------------ solvers
     def solver(
-        self, name: str, warm: bool, options: dict, max_iter: int, tol: float, verbose: bool
+        self,
+        name: str,
+        warm: bool,
+        options: dict,
+        max_iter: int,
+        tol: float,
+        verbose: bool,
+        derivatives: str = "custom",
     ) -> ca.Function:
-        """An nlpsol for this NLP, built on first use per (name, warm, options)."""
-        key = (name, warm, repr(sorted(options.items())), max_iter, tol, verbose)
+        """An nlpsol for this NLP, built on first use per (name, warm, options).
+
+        ``derivatives`` (IPOPT): "custom" (the scattered interval derivatives), "casadi"
+        (CasADi's AD through the mapped MX graph) or "expand" (the whole NLP expanded to one SX
+        graph): the latter two are the benchmark's baselines.
+        """
+        key = (name, warm, repr(sorted(options.items())), max_iter, tol, verbose, derivatives)
         if key not in self._solvers:
             t0 = time.perf_counter()
             opts = solver_options(name, warm, options, max_iter, tol, verbose)
-            if name == "ipopt":
+            if name == "ipopt" and derivatives == "custom":
                 opts.update(jac_g=self.jac_g, grad_f=self.grad_f, hess_lag=self.hess_lag)
+            elif name == "ipopt":
+                opts["expand"] = derivatives == "expand"
             else:  # fatrop: stages x_k = z_k, u_k = (tau, Z, a); gap rows first in each stage
                 if self.free_phases or self.layout.periodic:
                     raise InputError(

@@ -49,6 +49,7 @@ class Planner:
         self.nlp: NLP = nlp_for(scenario.robot, self.layout, compile)
         self.build_time = time.perf_counter() - t0
         self.last: dict | None = None
+        self.derivatives = "custom"  # see NLP.solver (the benchmark compares the others)
 
     def solve(
         self, scenario: Scenario | None = None, warm: bool | None = None, check_statics: bool = True
@@ -79,7 +80,9 @@ class Planner:
             warm = False
         so = sc.solver
         t0 = time.perf_counter()
-        solver, _ = nlp.solver(self.solver_name, warm, so.options, so.max_iter, so.tol, so.verbose)
+        solver, _ = nlp.solver(
+            self.solver_name, warm, so.options, so.max_iter, so.tol, so.verbose, self.derivatives
+        )
         solver_build = time.perf_counter() - t0
         args = dict(
             x0=np.clip(x0, data["lbx"], data["ubx"]),

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .collocation import lagrange
+from .collocation import basis
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -75,11 +75,12 @@ class Plan:
         k = np.clip(np.searchsorted(self.t, tt, side="right") - 1, 0, self.K - 1)
         h = self.t[k + 1] - self.t[k]
         s = np.clip((tt - self.t[k]) / h, 0.0, 1.0)
-        L = np.empty((tt.size, self.degree + 1))
-        dL = np.empty_like(L)
-        for i in range(tt.size):  # per sample; fine for the sizes plots and controllers use
-            L[i] = lagrange(self.degree, self.scheme, s[i])[0]
-            dL[i] = lagrange(self.degree, self.scheme, s[i], der=1)[0]
+        coef = basis(self.degree, self.scheme)  # (d+1, d+1): L_r in increasing powers
+        powers = np.arange(self.degree + 1)
+        S = s[:, None] ** powers  # (N, d+1)
+        dS = np.zeros_like(S)
+        dS[:, 1:] = powers[1:] * s[:, None] ** powers[:-1]
+        L, dL = S @ coef.T, dS @ coef.T
         Z = np.einsum("nr,nrc->nc", L, self.nodes[k])
         dZ = np.einsum("nr,nrc->nc", dL, self.nodes[k]) / h[:, None]
         X, Xd, Xdd, tau = Z[:, :6], Z[:, 6:], dZ[:, 6:], self.tau[k]
