@@ -84,7 +84,7 @@ def run(quick: bool = False) -> dict:
     record("polygon (batched)", dt_poly, poly.tensions)
     b = -w
     t0 = time.perf_counter()
-    T._polygon_solve(spec, A, b)
+    T.api._polygon_solve(spec, A, b)
     rows["polygon core (no checks)"] = {"us_per_pose": (time.perf_counter() - t0) / N * 1e6}
     warm = T.TensionSolver(robot, "osqp", include_gravity=False)
     dt, tens, it = _per_pose(warm, A, w)

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .errors import InfeasibleError, InputError, SolverError
+from ..errors import InfeasibleError, InputError, SolverError
 
 RESIDUAL_TOL = 1e-8
 """Largest wrench residual (N, N m) of a tension set reported as solved."""
