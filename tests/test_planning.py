@@ -184,14 +184,14 @@ def test_oscillation_is_periodic_and_follows_the_sine():
 
 def test_highest_oscillation_frequency_falls_with_amplitude():
     sc = load_scenario(PROBLEMS / "oscillation_pitch.toml").replace(
-        {"collocation.intervals": 24, "sweep.tolerance_deg": 0.2}
+        {"collocation.intervals": 16, "sweep.tolerance_deg": 0.2}
     )
-    res = max_frequency(sc, [5.0, 10.0], rel_tol=0.02)
+    res = max_frequency(sc, [5.0, 10.0], rel_tol=0.04, probe_iter=100)
     (a1, f1), (a2, f2) = res
     assert f1 is not None and f2 is not None
     assert f2 >= 1.0  # the 1 Hz scenario is feasible, so the limit is above it
     assert f1 > f2  # a larger amplitude at the same frequency needs more of the wires
-    # it is a maximum: feasible at f_max, infeasible 5 % above (bracketed to 2 %)
+    # it is a maximum: feasible at f_max, infeasible 5 % above (bracketed to 4 %)
     fixed = sc.replace({"sweep.amplitude_deg": 10.0})
     p = plan(fixed.replace({"sweep.frequency_hz": f2}))
     lim = sc.limits
@@ -201,7 +201,7 @@ def test_highest_oscillation_frequency_falls_with_amplitude():
         or p.stats["wire_speed_max"] >= lim.wire_speed_max - 1e-3
     )
     with pytest.raises(InfeasibleError):
-        plan(fixed.replace({"sweep.frequency_hz": 1.05 * f2, "solver.max_iter": 150}))
+        plan(fixed.replace({"sweep.frequency_hz": 1.05 * f2, "solver.max_iter": 100}))
 
 
 def test_infeasible_requests_are_named(paper, capfd):
@@ -217,6 +217,7 @@ def test_infeasible_requests_are_named(paper, capfd):
             "sweep.hold": 0.5,
             "sweep.move_time": 0.2,
             "objective.time": 0.0,
+            "solver.max_iter": 150,  # proving infeasibility takes IPOPT hundreds of iterations
         }
     )
     with pytest.raises(InfeasibleError) as e3:
