@@ -1,32 +1,48 @@
 """Per-pose tension distribution time along a pose sweep (issue 3 benchmark).
 
-Every method gets the same precomputed structure matrices and wrenches (A(X) evaluation is timed
-separately) and solves the same QP (t_ref = middle of the limits, W = I, limits 1..200 N) on a
-sweep of pitch -80..80 deg with yaw and roll varying slowly, gravity plus the 28.8 m/s aero load.
+Every method solves the same QP (t_ref = middle of the limits, W = I, limits 1..200 N) on a sweep
+of pitch -80..80 deg with yaw and roll varying slowly, against gravity plus the 28.8 m/s aero
+load, and gets the same precomputed structure matrices and wrenches (except the row that
+includes A(X)). Baseline: quadprog through ``qpsolvers.solve_qp``, one call per pose, the way a
+per-pose QP toolbox works. ``ratio_to_baseline`` is the speed-up (baseline time / row time).
 
-Methods: OSQP warm-started (one TensionSolver), OSQP cold (warm_starting off), quadprog and daqp
-through qpsolvers pose by pose (inside TensionSolver, i.e. with the exact active-set check; and
-raw ``qpsolvers.solve_qp`` for reference), the exact polygon solver batched over all poses.
-Aims: OSQP warm >= 2x faster than cold; the fastest path <= 5 us per pose.
+OSQP rows, all through :class:`wdpss_opt.tension.TensionSolver` (checks included):
+
+* "OSQP warm": one instance, ``Ax``/``l``/``u`` updates, warm start from the previous pose;
+* "OSQP, same instance, no warm start": ``warm_start=False`` (factorisation reused, ADMM from 0);
+* "OSQP cold": ``reset()`` before every pose, so OSQP is set up anew per pose (new sparse
+  matrices, symbolic and numeric factorisation), as a per-pose QP toolbox does.
+
+The issue's aim "OSQP warm at least 2x faster than OSQP cold" is judged on warm against cold
+(reuse against no reuse).
+
+    python -m benchmarks.bench_tension [--quick]
 """
 
 from __future__ import annotations
 
-import os
-import platform
-import time
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import machine, scaled, timeit
+from benchmarks.suite import table
 from wdpss_opt import loads
-from wdpss_opt import tension as T
 from wdpss_opt.model import Robot
+from wdpss_opt.tension import TensionSolver, distribute_many, make_spec, pose_data
 
 ROOT = Path(__file__).resolve().parents[1]
+GEOMETRY = ROOT / "problems" / "wdpss8_paper.toml"
+BASELINE = "quadprog, qpsolvers.solve_qp per pose"
+WARM = "OSQP warm (one instance, matrix updates, warm start)"
+SAME = "OSQP, same instance, no warm start"
+COLD = "OSQP cold (new solver set up per pose, as a per-pose QP toolbox does)"
+POLYGON = "polygon, batched (exact, with checks)"
 
 
-def _sweep(robot, N: int) -> np.ndarray:
+def sweep(robot: Robot, N: int) -> np.ndarray:
+    """N poses: pitch -80..80 deg, yaw +/-20 deg and roll +/-10 deg oscillating, at home."""
     s = np.linspace(0.0, 1.0, N)
     P = np.tile(robot.home, (N, 1))
     P[:, 4] = np.deg2rad(-80.0 + 160.0 * s)
@@ -35,130 +51,157 @@ def _sweep(robot, N: int) -> np.ndarray:
     return P
 
 
-def _per_pose(solver: T.TensionSolver, A, w) -> tuple[float, np.ndarray, int]:
-    N = A.shape[0]
-    out = np.empty((N, A.shape[2]))
-    iters = 0
-    inner = 0.0
-    backend = getattr(solver, "_backend", None)
-    t0 = time.perf_counter()
-    for k in range(N):
-        r = solver.solve(None, w_ext=w[k], A=A[k])
-        out[k] = r.tensions
-        iters += r.iterations
-        inner += getattr(backend, "last_run_time", 0.0)
-    solver.inner_us = inner / N * 1e6  # OSQP's own run time (update excluded)
-    return (time.perf_counter() - t0) / N, out, iters
+def _loop(solver: TensionSolver, A, w, reset: bool = False) -> np.ndarray:
+    """Solve pose by pose (precomputed A, total wrench w); tensions (N, n)."""
+    out = np.empty((A.shape[0], A.shape[2]))
+    for k in range(A.shape[0]):
+        if reset:
+            solver.reset()
+        out[k] = solver.solve(None, w_ext=w[k], A=A[k]).tensions
+    return out
 
 
-def _raw_qpsolvers(name: str, spec, A, b, n_max: int) -> float:
+def _raw_qpsolvers(name: str, spec, A, b) -> np.ndarray:
     import qpsolvers
 
-    n = min(n_max, A.shape[0])
     q = -spec.W @ spec.t_ref
-    t0 = time.perf_counter()
-    for k in range(n):
-        qpsolvers.solve_qp(spec.W, q, A=A[k], b=b[k], lb=spec.t_min, ub=spec.t_max, solver=name)
-    return (time.perf_counter() - t0) / n
+    return np.array(
+        [
+            qpsolvers.solve_qp(spec.W, q, A=A[k], b=b[k], lb=spec.t_min, ub=spec.t_max, solver=name)
+            for k in range(A.shape[0])
+        ]
+    )
+
+
+def _osqp_stats(solver: TensionSolver, A, w) -> tuple[float, float]:
+    """Mean ADMM iterations and OSQP's own run time (us, update + solve + polish) per pose."""
+    it = rt = 0.0
+    for k in range(A.shape[0]):
+        it += solver.solve(None, w_ext=w[k], A=A[k]).iterations
+        rt += solver._backend.last_run_time
+    return it / A.shape[0], rt / A.shape[0] * 1e6
+
+
+def _scaling(robot, A, w, P, repeats: int) -> dict:
+    sizes = [10, 100, 1000, 10_000]
+    ys: dict[str, list[float]] = {"polygon, batched": [], "OSQP warm": []}
+    for k in sizes:
+        args = (robot, P[:k], w[:k])
+        poly = timeit(
+            lambda a=args, Ak=A[:k]: distribute_many(
+                *a, solver="polygon", include_gravity=False, A=Ak
+            ),
+            repeats,
+        )
+        warm = TensionSolver(robot, include_gravity=False)
+        osqp = timeit(lambda s=warm, Ak=A[:k], wk=w[:k]: _loop(s, Ak, wk), repeats)
+        ys["polygon, batched"].append(poly["median"])
+        ys["OSQP warm"].append(osqp["median"])
+    return {"x": sizes, "y": ys, "xlabel": "poses", "ylabel": "total time (s)"}
 
 
 def run(quick: bool = False) -> dict:
-    """Time every method; returns per-pose times (us), ratios and the agreement (N)."""
-    robot = Robot.from_file(ROOT / "problems" / "wdpss8_paper.toml")
-    N = 1000 if quick else 10_000
-    P = _sweep(robot, N)
-    t0 = time.perf_counter()
-    A, wg = T.pose_data(robot, P)
-    t_A = (time.perf_counter() - t0) / N
-    w = wg + loads.aero_wrench(P, 28.8)  # total wrench to balance
-    spec = T.make_spec(robot)
-    rows: dict[str, dict] = {}
-
-    def record(name, dt, tens, iters=None):
-        rows[name] = {"us_per_pose": dt * 1e6, "tensions": tens, "iterations": iters}
-
-    for _ in range(2):  # the second pass is timed (caches, maps, imports warm)
-        batch_t0 = time.perf_counter()
-        poly = T.distribute_many(robot, P, w, solver="polygon", include_gravity=False, A=A)
-        dt_poly = (time.perf_counter() - batch_t0) / N
-    record("polygon (batched)", dt_poly, poly.tensions)
-    b = -w
-    t0 = time.perf_counter()
-    T.api._polygon_solve(spec, A, b)
-    rows["polygon core (no checks)"] = {"us_per_pose": (time.perf_counter() - t0) / N * 1e6}
-    warm = T.TensionSolver(robot, "osqp", include_gravity=False)
-    dt, tens, it = _per_pose(warm, A, w)
-    record("osqp warm", dt, tens, it / N)
-    cold = T.TensionSolver(robot, "osqp", include_gravity=False, warm_start=False)
-    dt, tens, it = _per_pose(cold, A, w)
-    record("osqp cold", dt, tens, it / N)
-    rows["osqp warm: OSQP run_time only"] = {"us_per_pose": warm.inner_us}
-    rows["osqp cold: OSQP run_time only"] = {"us_per_pose": cold.inner_us}
-    for name in ("quadprog", "daqp"):
-        s = T.TensionSolver(robot, name, include_gravity=False)
-        dt, tens, it = _per_pose(s, A, w)
-        record(f"{name} (qpsolvers, per pose)", dt, tens)
-        rows[f"{name} raw solve_qp"] = {"us_per_pose": _raw_qpsolvers(name, spec, A, b, 2000) * 1e6}
-    ref = poly.tensions
-    ok = poly.ok
-    figures = {
-        "machine": {
-            "processor": platform.processor() or platform.machine(),
-            "cpu_count": os.cpu_count(),
-            "python": platform.python_version(),
+    """Time every method; rows in us per pose (median, min, max over repeats)."""
+    robot = Robot.from_file(GEOMETRY)
+    N = 2_000 if quick else 10_000
+    repeats = 3 if quick else 5
+    P = sweep(robot, max(N, 10_000))
+    A_all, wg = pose_data(robot, P)
+    w_all = wg + loads.aero_wrench(P, 28.8)  # total wrench to balance (include_gravity=False)
+    A, w, Pn = A_all[:N], w_all[:N], P[:N]
+    spec = make_spec(robot)
+    ref = distribute_many(robot, Pn, w, solver="polygon", include_gravity=False, A=A)
+    warm = TensionSolver(robot, include_gravity=False)
+    same = TensionSolver(robot, include_gravity=False, warm_start=False)
+    cold = TensionSolver(robot, include_gravity=False)
+    with_A = TensionSolver(robot)
+    w_aero = w - wg[:N]
+    tensions = {}
+    cases = {
+        POLYGON: lambda: distribute_many(
+            robot, Pn, w, solver="polygon", include_gravity=False, A=A
+        ),
+        WARM: lambda: tensions.__setitem__(WARM, _loop(warm, A, w)),
+        SAME: lambda: tensions.__setitem__(SAME, _loop(same, A, w)),
+        COLD: lambda: tensions.__setitem__(COLD, _loop(cold, A, w, reset=True)),
+        "OSQP warm, solve(X, w_ext) with A(X) and gravity": lambda: [
+            with_A.solve(Pn[k], w_aero[k]) for k in range(N)
+        ],
+        BASELINE: lambda: tensions.__setitem__(BASELINE, _raw_qpsolvers("quadprog", spec, A, -w)),
+        "daqp, qpsolvers.solve_qp per pose": lambda: tensions.__setitem__(
+            "daqp raw", _raw_qpsolvers("daqp", spec, A, -w)
+        ),
+        "quadprog in TensionSolver (checks included)": lambda: tensions.__setitem__(
+            "quadprog TS", _loop(TensionSolver(robot, "quadprog", include_gravity=False), A, w)
+        ),
+        "A(X) and gravity, batched (CasADi map)": lambda: pose_data(robot, Pn),
+    }
+    slow = {COLD, BASELINE, "quadprog in TensionSolver (checks included)"}
+    rows = {
+        name: scaled(timeit(fn, 1 if (quick and name in slow) else repeats), N / 1e6)
+        for name, fn in cases.items()
+    }
+    base = rows[BASELINE]["median"]
+    for r in rows.values():
+        r["ratio_to_baseline"] = base / r["median"]
+    ok = ref.ok
+    agree = {k: float(np.abs(t[ok] - ref.tensions[ok]).max()) for k, t in tensions.items()}
+    if max(agree.values()) > 1e-5:
+        raise AssertionError(f"methods disagree with the polygon solver: {agree}")
+    it_w, rt_w = _osqp_stats(TensionSolver(robot, include_gravity=False), A, w)
+    it_s, rt_s = _osqp_stats(TensionSolver(robot, include_gravity=False, warm_start=False), A, w)
+    m = {k: v["median"] for k, v in rows.items()}
+    fastest = min((k for k in m if not k.startswith("A(X)")), key=m.get)
+    return {
+        "name": "tension",
+        "title": f"Tension distribution, {N}-pose sweep",
+        "machine": machine(),
+        "unit": "us per pose",
+        "rows": rows,
+        "baseline": BASELINE,
+        "aims": {
+            "OSQP warm >= 2x faster than OSQP cold (reuse against new set-up per pose)": {
+                "target": 2.0,
+                "value": m[COLD] / m[WARM],
+                "met": bool(m[COLD] / m[WARM] >= 2.0),
+            },
+            "fastest path <= 5 us per pose": {
+                "target": 5.0,
+                "value": m[fastest],
+                "met": bool(m[fastest] <= 5.0),
+            },
+            "TensionSolver.solve, OSQP warm, <= 40 us per pose": {
+                "target": 40.0,
+                "value": m[WARM],
+                "met": bool(m[WARM] <= 40.0),
+            },
         },
-        "poses": N,
-        "feasible_poses": int(ok.sum()),
-        "A_eval_us_per_pose": t_A * 1e6,
-        "methods": {},
+        "scaling": {"cost vs poses": _scaling(robot, A_all, w_all, P, repeats)},
+        "extra": {
+            "poses": N,
+            "feasible_poses": int(ok.sum()),
+            "fastest": fastest,
+            "ratio_same_instance_no_warm_over_warm": m[SAME] / m[WARM],
+            "osqp_warm_mean_iterations": it_w,
+            "osqp_no_warm_mean_iterations": it_s,
+            "osqp_warm_own_run_time_us": rt_w,
+            "osqp_no_warm_own_run_time_us": rt_s,
+            "max_abs_diff_vs_polygon_N": agree,
+        },
     }
-    for name, row in rows.items():
-        entry = {"us_per_pose": round(row["us_per_pose"], 2)}
-        if row.get("tensions") is not None:
-            entry["max_diff_vs_polygon_N"] = float(np.abs(row["tensions"][ok] - ref[ok]).max())
-        if row.get("iterations") is not None:
-            entry["mean_iterations"] = round(float(row["iterations"]), 1)
-        figures["methods"][name] = entry
-    m = figures["methods"]
-    figures["ratio_osqp_cold_over_warm"] = (
-        m["osqp cold"]["us_per_pose"] / m["osqp warm"]["us_per_pose"]
-    )
-    full = [k for k in m if "core" not in k and "only" not in k]
-    fastest = min(full, key=lambda k: m[k]["us_per_pose"])
-    figures["fastest"] = fastest
-    figures["fastest_us_per_pose"] = m[fastest]["us_per_pose"]
-    figures["aims_met"] = {
-        "osqp_warm_2x_faster_than_cold": figures["ratio_osqp_cold_over_warm"] >= 2.0,
-        "fastest_le_5us": figures["fastest_us_per_pose"] <= 5.0,
-    }
-    return figures
 
 
-def _table(fig: dict) -> str:
-    lines = [
-        f"machine: {fig['machine']}",
-        f"{fig['poses']} poses ({fig['feasible_poses']} "
-        f"feasible), A(X) evaluation {fig['A_eval_us_per_pose']:.2f} us/pose (CasADi map)",
-        f"{'method':<34}{'us/pose':>10}{'x polygon':>11}{'iters':>8}{'max |dt| N':>13}",
-    ]
-    base = fig["methods"]["polygon (batched)"]["us_per_pose"]
-    for name, e in fig["methods"].items():
-        it = e.get("mean_iterations")
-        d = e.get("max_diff_vs_polygon_N")
-        lines.append(
-            f"{name:<34}{e['us_per_pose']:>10.2f}{e['us_per_pose'] / base:>11.1f}"
-            f"{'' if it is None else f'{it:.1f}':>8}"
-            f"{'' if d is None else f'{d:.1e}':>13}"
-        )
-    lines.append(
-        f"OSQP cold / warm = {fig['ratio_osqp_cold_over_warm']:.2f}; fastest: "
-        f"{fig['fastest']} at {fig['fastest_us_per_pose']:.2f} us/pose; aims "
-        f"{fig['aims_met']}"
+def main(argv: list[str]) -> None:
+    res = run(quick="--quick" in argv)
+    print(table({"machine": res["machine"], "benchmarks": {"tension": res}}))
+    e = res["extra"]
+    print(
+        f"OSQP iterations warm / no warm {e['osqp_warm_mean_iterations']:.1f} / "
+        f"{e['osqp_no_warm_mean_iterations']:.1f}, OSQP's own run time "
+        f"{e['osqp_warm_own_run_time_us']:.1f} / {e['osqp_no_warm_own_run_time_us']:.1f} us; "
+        f"max |t - t_polygon| {max(e['max_abs_diff_vs_polygon_N'].values()):.1e} N"
     )
-    return "\n".join(lines)
 
 
 if __name__ == "__main__":
-    import sys
-
-    print(_table(run(quick="--quick" in sys.argv)))
+    main(sys.argv[1:])

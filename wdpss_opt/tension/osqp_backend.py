@@ -1,0 +1,133 @@
+"""OSQP backend: one instance per solver, fixed sparsity pattern, updated and warm-started.
+
+P = W (upper triangle), constraints ``[A; I] t`` between ``[b; t_min]`` and ``[b; t_max]``. The
+constraint matrix is stored column by column with all 6 n entries of A kept (explicit zeros
+included), so a new pose only rewrites the values (``Ax``) and the first six bounds.
+
+Per pose the backend talks to OSQP's compiled solver object directly (``update_data_vec``,
+``update_data_mat``, ``solve``, ``info``, ``solution``) instead of ``osqp.OSQP.update`` /
+``solve``: those wrappers clip the bounds, fill a derivative cache and copy every info field
+into a namespace, about 15 us per pose, for nothing this solver uses. If an OSQP version does
+not expose that object, the public wrapper is used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .check import kkt_system
+from .problem import Spec
+
+DEFAULT_SETTINGS = {
+    "verbose": False,
+    "polishing": True,
+    "polish_refine_iter": 3,
+    "warm_starting": True,
+    "eps_abs": 1e-6,
+    "eps_rel": 1e-6,
+    "eps_prim_inf": 1e-7,
+    "eps_dual_inf": 1e-7,
+    "max_iter": 10000,
+    "check_termination": 5,
+    "adaptive_rho": True,
+    "alpha": 1.0,
+    "scaling": 0,
+}
+"""OSQP settings (``osqp_settings`` overrides them). ``scaling = 0``: the data are already
+well scaled (columns of A are unit forces and moments of at most ~1 m) and Ruiz equilibration
+on every matrix update costs more than it saves (measured: 7-11 us against 3.5 us per update,
+same iteration counts)."""
+
+
+class OsqpBackend:
+    """The tension QP on one OSQP instance; ``solve(A, b)`` per pose."""
+
+    name = "osqp"
+
+    def __init__(self, spec: Spec, warm_start: bool = True, settings: dict | None = None):
+        import scipy.sparse as sp
+
+        self.spec = spec
+        n = spec.n
+        self.settings = dict(DEFAULT_SETTINGS, **(settings or {}))
+        self.settings["warm_starting"] = bool(warm_start)
+        # Column j of [A; I]: rows 0..5 (A[:, j], zeros kept) then row 6 + j.
+        indptr = np.arange(0, 7 * n + 1, 7)
+        indices = np.concatenate([np.r_[0:6, 6 + j] for j in range(n)])
+        self._Ax = np.ones(7 * n)
+        self._Ax_view = self._Ax.reshape(n, 7)
+        self._pattern = (indices, indptr)
+        self._l = np.concatenate([np.zeros(6), spec.t_min])
+        self._u = np.concatenate([np.zeros(6), spec.t_max])
+        self._kkt = kkt_system(spec, np.zeros((6, n)), np.zeros(6))  # for the checks
+        self._P = sp.triu(sp.csc_matrix(spec.W), format="csc")
+        self._osqp = None  # osqp.OSQP
+        self._ext = None  # its compiled solver, when exposed
+        self.last_run_time = 0.0
+
+    def _setup(self) -> None:
+        import osqp
+        import scipy.sparse as sp
+
+        n = self.spec.n
+        C = sp.csc_matrix((self._Ax.copy(), *self._pattern), shape=(6 + n, n))
+        self._osqp = osqp.OSQP()
+        self._osqp.setup(self._P, self.spec.q, C, self._l.copy(), self._u.copy(), **self.settings)
+        ext = getattr(self._osqp, "_solver", None)
+        ok = all(hasattr(ext, k) for k in ("update_data_vec", "update_data_mat", "solution"))
+        self._ext = ext if ok else None
+        self._S = osqp.SolverStatus
+
+    @property
+    def kkt(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`~wdpss_opt.tension.check.kkt_system` of the last pose (kept up to date)."""
+        return self._kkt
+
+    def reset(self) -> None:
+        """Drop the instance: the next solve sets OSQP up anew (a cold start)."""
+        self._osqp = self._ext = None
+
+    def solve(self, A: np.ndarray, b: np.ndarray):
+        """(kind, t, y, iterations, extra), kind in solved | infeasible | max_iter | error.
+
+        ``y``: the multipliers of ``[A; I]`` (solved); ``extra``: for infeasible, the wrench
+        part of OSQP's primal infeasibility certificate turned into a direction.
+        """
+        n = self.spec.n
+        self._Ax_view[:, :6] = A.T
+        self._l[:6] = b
+        self._u[:6] = b
+        K, k_lo, k_hi = self._kkt
+        K[:n, n : n + 6] = A.T
+        K[n : n + 6, :n] = A
+        k_lo[n : n + 6] = b
+        k_hi[n : n + 6] = b
+        ext = self._ext
+        if self._osqp is None:
+            self._setup()
+            ext = self._ext
+        elif ext is not None:
+            ext.update_data_vec(None, self._l, self._u)
+            ext.update_data_mat(None, None, self._Ax, None)
+        else:
+            self._osqp.update(Ax=self._Ax, l=self._l, u=self._u)
+        if ext is not None:
+            ext.solve()
+            info, sol = ext.info, ext.solution
+        else:
+            sol = self._osqp.solve(raise_error=False)
+            info = sol.info
+        self.last_run_time = info.run_time
+        sv = info.status_val
+        iters = info.iter
+        S = self._S
+        if sv == S.OSQP_SOLVED or sv == S.OSQP_SOLVED_INACCURATE:
+            return "solved", sol.x, sol.y, iters, None
+        if sv == S.OSQP_PRIMAL_INFEASIBLE or sv == S.OSQP_PRIMAL_INFEASIBLE_INACCURATE:
+            cert = np.asarray(sol.prim_inf_cert, dtype=float)
+            self.reset()  # an infeasible solve leaves poor iterates for the next warm start
+            return "infeasible", None, None, iters, -cert[:6]
+        if sv == S.OSQP_MAX_ITER_REACHED:
+            return "max_iter", np.asarray(sol.x, dtype=float), None, iters, None
+        self.reset()
+        return "error", None, None, iters, None
