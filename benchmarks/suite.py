@@ -98,10 +98,7 @@ def table(results: dict) -> str:
 
 
 def markdown(results: dict, folder: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from wdpss_opt.plots import figure
 
     folder.mkdir(parents=True, exist_ok=True)
     m = results["machine"]
@@ -135,7 +132,7 @@ def markdown(results: dict, folder: Path) -> Path:
                     f"{'yes' if a['met'] else 'no'} |"
                 )
         for sname, sc in (res.get("scaling") or {}).items():
-            fig, ax = plt.subplots(figsize=(5, 3.5))
+            fig, ax = figure(figsize=(5, 3.5))
             series = sc["y"] if isinstance(sc["y"], dict) else {sname: sc["y"]}
             for label, ys in series.items():
                 ax.loglog(sc["x"], ys, "o-", label=label)
@@ -147,7 +144,6 @@ def markdown(results: dict, folder: Path) -> Path:
             fig.tight_layout()
             png = f"{name}_{sname}.png".replace(" ", "_")
             fig.savefig(folder / png, dpi=110)
-            plt.close(fig)
             md += ["", f"![{sname}]({png})"]
         md.append("")
     path = folder / "report.md"

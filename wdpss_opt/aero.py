@@ -509,10 +509,7 @@ def _from_dict(data: dict[str, Any], src: str) -> AeroModel:
 
 def plot_coefficients(model: AeroModel, path: str | Path) -> Path:
     """Plot the coefficients against alpha in [-90, 90] deg (table points marked) to ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import figure, save
 
     deg = np.linspace(-90.0, 90.0, 721)
     rad = np.radians(deg)
@@ -520,7 +517,7 @@ def plot_coefficients(model: AeroModel, path: str | Path) -> Path:
     c = model.coefficients(rad, 0.0)
     cl = model.coefficients(rad, b_tab)
     cn = _normal(rad, c["CL"], c["CD"])
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
+    fig, (ax1, ax2) = figure(2, 1, figsize=(8, 8), sharex=True)
     for ax, tab in ((ax1, model.alpha_deg), (ax2, model.lateral_alpha_deg)):
         ax.axvspan(-90, tab[0], color="0.92", lw=0)
         ax.axvspan(tab[-1], 90, color="0.92", lw=0)
@@ -541,8 +538,4 @@ def plot_coefficients(model: AeroModel, path: str | Path) -> Path:
     ax2.set_xlim(-90, 90)
     ax2.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)

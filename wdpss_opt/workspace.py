@@ -351,15 +351,11 @@ def _draw_maps(fig, axs, result: WorkspaceResult) -> None:
 
 
 def _figure(path, build, figsize) -> None:
-    import matplotlib
+    from .plots import blank, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=figsize, layout="constrained")
+    fig = blank(figsize=figsize)
     build(fig)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)
 
 
 def plot_sweeps(result: WorkspaceResult, path, wire_names=None) -> None:

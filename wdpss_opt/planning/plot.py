@@ -18,22 +18,20 @@ def plot_plan(
     check points with the limits drawn (``tension_limits`` = (min, max), default from the plan's
     geometry file); actuator forces tau (N), piecewise constant.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..plots import colors as palette
+    from ..plots import figure, save
 
     if tension_limits is None:
         tension_limits = _limits(plan)
     ts = np.linspace(0.0, plan.duration, max(400, 8 * plan.K))
     X = plan.sample(ts)[0]
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
+    fig, axes = figure(3, 1, figsize=(8, 8.5), sharex=True)
     for j, name in zip((3, 4, 5), ("roll", "pitch", "yaw"), strict=True):
         axes[0].plot(ts, np.degrees(X[:, j]), label=name)
     axes[0].set_ylabel("attitude (deg)")
     axes[0].legend(loc="best", fontsize=8)
     n = plan.tau.shape[1]
-    colors = plt.cm.tab10(np.arange(n) % 10)
+    colors = palette(n)
     for i in range(n):
         axes[1].plot(plan.t, plan.tensions[:, i], color=colors[i], lw=1.2, label=f"{i + 1}")
         axes[2].step(
@@ -60,10 +58,7 @@ def plot_plan(
     for a in axes:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    p = Path(path)
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return save(fig, path)
 
 
 def _limits(plan: Plan) -> tuple:
