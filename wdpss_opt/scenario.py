@@ -26,13 +26,13 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .errors import ScenarioError
+from .fields import Fields, read_toml
 from .model import Robot
 
 AXES = {"roll": 3, "pitch": 4, "yaw": 5}
@@ -283,13 +283,7 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file (errors: :class:`ScenarioError`)."""
     p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise ScenarioError(p, "<file>", f"cannot be read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(p, "<file>", f"is not valid TOML ({exc})") from None
+    data = read_toml(p, ScenarioError)
     return scenario_from_dict(data, str(p), str(p.resolve().parent))
 
 
@@ -334,53 +328,23 @@ def scenario_from_dict(
 
 
 def _keys(src, where, table, allowed, required=frozenset()) -> None:
-    if not isinstance(table, dict):
-        raise ScenarioError(src, where, "must be a table")
-    for k in table:
-        if k not in allowed:
-            raise ScenarioError(
-                src,
-                f"{where}.{k}" if where != "<top>" else k,
-                f"unknown key (allowed: {', '.join(sorted(allowed))})",
-            )
-    for k in sorted(required):
-        if k not in table:
-            raise ScenarioError(src, f"{where}.{k}" if where != "<top>" else k, "is required")
+    Fields(src, ScenarioError).keys("" if where == "<top>" else where, table, allowed, required)
 
 
 def _num(src, field, value, lo=None, hi=None, strict_lo=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(src, field, f"must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ScenarioError(src, field, "must be finite")
-    if lo is not None and (v < lo or (strict_lo and v == lo)):
-        raise ScenarioError(src, field, f"must be {'>' if strict_lo else '>='} {lo:g}, got {v:g}")
-    if hi is not None and v > hi:
-        raise ScenarioError(src, field, f"must be <= {hi:g}, got {v:g}")
-    return v
+    return Fields(src, ScenarioError).number(field, value, lo, hi, strict_lo)
 
 
 def _int(src, field, value, lo) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(src, field, f"must be an integer, got {value!r}")
-    if value < lo:
-        raise ScenarioError(src, field, f"must be >= {lo}, got {value}")
-    return int(value)
+    return Fields(src, ScenarioError).integer(field, value, lo)
 
 
 def _choice(src, field, value, options) -> str:
-    if value not in options:
-        raise ScenarioError(src, field, f"must be one of {', '.join(options)}, got {value!r}")
-    return value
+    return Fields(src, ScenarioError).choice(field, value, options)
 
 
 def _vec(src, field, value, n) -> np.ndarray:
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        return np.full(n, _num(src, field, value))
-    if not isinstance(value, list) or len(value) != n:
-        raise ScenarioError(src, field, f"must be a number or a list of {n} numbers")
-    return np.array([_num(src, f"{field}[{i}]", v) for i, v in enumerate(value)])
+    return Fields(src, ScenarioError).per_item(field, value, n)
 
 
 def _angle(src, field, value) -> float:
