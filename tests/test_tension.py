@@ -323,6 +323,14 @@ def test_rank_at_exactly_90_degrees(robot):
             rq = T.distribute(robot, X, solver="quadprog")
             assert ro.ok and rq.ok
             np.testing.assert_allclose(ro.tensions, rq.tensions, atol=1e-5)
+            # no limit is active here: the optimum is the pseudo-inverse (minimum-norm) one on
+            # the rank-deficient A (the ~1e-17 rounding entries of A must not steer it)
+            A = robot.structure_matrix(X)
+            b = -robot.gravity_wrench(X)
+            t_ref = 0.5 * (robot.tension_min + robot.tension_max)
+            t_pinv = t_ref + np.linalg.pinv(A, rcond=1e-10) @ (b - A @ t_ref)
+            assert np.all(t_pinv > robot.tension_min) and np.all(t_pinv < robot.tension_max)
+            np.testing.assert_allclose(ro.tensions, t_pinv, atol=1e-8)
 
 
 def test_literal_geometry_holds_no_pose(literal):
@@ -380,3 +388,138 @@ def test_bad_input(robot):
         T.distribute_many(robot, np.tile(X, (4, 1)), w_ext=np.zeros((3, 6)))
     with pytest.raises(InputError, match="pose"):
         T.TensionSolver(robot).solve(None)
+
+
+def _sweep_data(robot, N=300):
+    P = np.tile(robot.home, (N, 1))
+    P[:, 4] = np.deg2rad(np.linspace(-80.0, 80.0, N))
+    P[:, 5] = np.deg2rad(20.0 * np.sin(np.linspace(0.0, 2 * np.pi, N)))
+    w = np.zeros((N, 6))
+    w[:, 0] = np.linspace(-40.0, 40.0, N)  # drag-like load, limits active at the ends
+    return P, w
+
+
+def test_pose_data_matches_the_model_wrappers(robot):
+    """The zero-copy CasADi buffers give what robot.structure_matrix / gravity_wrench give."""
+    P, _ = _sweep_data(robot, 50)
+    A, wg = T.pose_data(robot, P)
+    np.testing.assert_array_equal(A, robot.structure_matrix(P))
+    np.testing.assert_array_equal(wg, robot.gravity_wrench(P))
+    A0, w0 = T.pose_data(robot, P[0])
+    A1, _ = T.pose_data(robot, P[1])  # the buffer is reused: earlier results must not change
+    np.testing.assert_array_equal(A0, robot.structure_matrix(P[0]))
+    np.testing.assert_array_equal(w0, robot.gravity_wrench(P[0]))
+    assert np.abs(A1 - A0).max() > 1e-3
+
+
+def test_osqp_variants_and_fallbacks_agree_with_polygon(robot, monkeypatch):
+    """Warm, same instance without warm start, new set-up per pose, no OSQP polish (so every
+    answer goes through the exact active-set check) and OSQP's public wrapper all give the
+    polygon optimum."""
+    P, w = _sweep_data(robot)
+    A, wg = T.pose_data(robot, P)
+    total = wg + w
+    ref = T.distribute_many(robot, P, w, solver="polygon")
+    assert ref.ok.all()
+    at_limit = np.isclose(ref.tensions, robot.tension_min, atol=1e-9) | np.isclose(
+        ref.tensions, robot.tension_max, atol=1e-9
+    )
+    assert at_limit.any(axis=1).sum() >= 10
+    solvers = {
+        "warm": T.TensionSolver(robot, include_gravity=False),
+        "no warm": T.TensionSolver(robot, include_gravity=False, warm_start=False),
+        "cold": T.TensionSolver(robot, include_gravity=False),
+        "no polish": T.TensionSolver(
+            robot, include_gravity=False, osqp_settings={"polishing": False}
+        ),
+        "public wrapper": T.TensionSolver(robot, include_gravity=False),
+    }
+    be = solvers["public wrapper"]._backend
+    setup = be._setup
+
+    def public_only():
+        setup()
+        be._ext = None
+
+    monkeypatch.setattr(be, "_setup", public_only)
+    for name, s in solvers.items():
+        t = np.empty_like(ref.tensions)
+        for k in range(len(P)):
+            if name == "cold":
+                s.reset()
+            r = s.solve(None, w_ext=total[k], A=A[k])
+            assert r.ok, (name, k, r.message)
+            assert r.residual <= 1e-8
+            assert abs(r.residual - np.abs(A[k] @ r.tensions + total[k]).max()) <= 1e-12
+            assert np.all(r.tensions >= robot.tension_min) and np.all(
+                r.tensions <= robot.tension_max
+            )
+            t[k] = r.tensions
+        assert np.abs(t - ref.tensions).max() <= 1e-8, name
+    assert be._ext is None  # the public-wrapper solver really ran without the fast path
+
+
+def test_kkt_certificate_accepts_optima_and_rejects_non_optima(robot):
+    """certify accepts OSQP's polished pair (its tensions are the polygon optimum) and rejects
+    feasible non-optimal tensions, wrong-signed multipliers and a broken wrench."""
+    from wdpss_opt.tension.check import certify, kkt_system
+    from wdpss_opt.tension.osqp_backend import OsqpBackend
+
+    P, w = _sweep_data(robot, 300)
+    A, wg = T.pose_data(robot, P)
+    b = -(wg + w)
+    spec = T.make_spec(robot)
+    ref = T.distribute_many(robot, P, w, solver="polygon")
+    be = OsqpBackend(spec)
+    tested_active = 0
+    for k in range(len(P)):
+        kind, x, y, _, _ = be.solve(A[k], b[k])
+        assert kind == "solved"
+        K = kkt_system(spec, A[k], b[k])
+        out = certify(spec, *K, x, y)
+        assert out is not None
+        t, res, mg = out
+        assert np.abs(t - ref.tensions[k]).max() <= 1e-8 * spec.span.max()
+        assert abs(res - np.abs(A[k] @ t - b[k]).max()) <= 1e-12  # same, other rounding
+        assert abs(mg - ref.margin[k]) <= 1e-8
+        # a feasible but non-optimal point: move 0.1 N along the null space of A
+        n0 = np.linalg.svd(A[k])[2][-1]
+        assert certify(spec, *K, np.clip(t + 0.1 * n0, spec.t_min, spec.t_max), y) is None
+        # a different wrench
+        K2 = kkt_system(spec, A[k], b[k] + 1e-6)
+        assert certify(spec, *K2, x, y) is None
+        yb = y[6:]
+        if np.any(yb != 0):  # flip a bound multiplier: the sign condition must fail
+            tested_active += 1
+            y_bad = y.copy()
+            i = 6 + int(np.argmax(np.abs(yb)))
+            y_bad[i] = -y_bad[i]
+            assert certify(spec, *K, x, y_bad) is None
+    assert tested_active >= 8
+
+
+def test_polygon_null_spaces_against_svd(robot):
+    """The Cholesky null spaces span null(A) orthonormally and t_p is the least-squares
+    solution nearest t_ref; near rank loss the SVD path is used and gives the same."""
+    from wdpss_opt.tension.polygon import _cholesky_rows, _null_spaces
+
+    rng = np.random.default_rng(8)
+    P = _random_poses(robot, rng, 200, ang_deg=80)
+    P[:5] = robot.home  # towards the rank loss at pitch 90 deg (ERRATA)
+    P[:5, 4] = np.deg2rad(90.0 - np.array([1e-2, 1e-4, 1e-6, 1e-8, 0.0]))
+    A = robot.structure_matrix(P)
+    b = rng.normal(0.0, 30.0, (200, 6))
+    tref = np.full(8, 100.5)
+    v1, v2, tp, full = _null_spaces(A, b, tref)
+    ok_chol = _cholesky_rows(A, b, tref)[3]
+    assert ok_chol[5:].all() and not ok_chol[:5].all()  # some poses went through the SVD
+    for k in range(200):
+        U, S, Vt = np.linalg.svd(A[k])
+        Nk = np.stack([v1[:, k], v2[:, k]], axis=1)
+        np.testing.assert_allclose(Nk.T @ Nk, np.eye(2), atol=1e-12)
+        if not full[k]:
+            continue
+        np.testing.assert_allclose(Nk @ Nk.T, Vt[6:].T @ Vt[6:], atol=1e-8)
+        t_ls = tref + np.linalg.lstsq(A[k], b[k] - A[k] @ tref, rcond=None)[0]
+        np.testing.assert_allclose(tp[:, k], t_ls, atol=1e-7 * (1 + np.abs(t_ls).max()))
+    assert not full[4] and full[5:].all()
