@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     show = not args.quiet and sys.stderr.isatty()
     results = {}
     for name in names:
-        T = args.duration or setup.duration or setup.reference.duration + 1.0 / setup.rate
+        T = args.duration or setup.duration or setup.reference.duration + 2.0 / setup.rate
         with tqdm(
             total=int(round(T * setup.rate)), desc=name, disable=not show, leave=False
         ) as bar:

@@ -48,6 +48,7 @@ __all__ = [
     "monte_carlo",
     "gain_curve",
     "attachment_curve",
+    "noise_curve",
 ]
 
 #: Controller names (CLI and files) -> classes.
@@ -303,7 +304,7 @@ def run(
     """One closed-loop run of ``setup`` with a controller (name or instance).
 
     ``overrides`` go to :func:`wdpss_opt.sim.simulate` (e.g. ``sensor=``, ``controller_model=``).
-    The run lasts the reference's duration plus one period (so the end point is sampled).
+    The run lasts the reference's duration plus two periods (so the end point is sampled).
     """
     ctrl = (
         make_controller(controller, setup.options.get(controller))
@@ -311,7 +312,7 @@ def run(
         else controller
     )
     plant_load, ctrl_load = setup.loads()
-    T = duration or setup.duration or setup.reference.duration + 1.0 / setup.rate
+    T = duration or setup.duration or setup.reference.duration + 2.0 / setup.rate
     kw = dict(
         rate=setup.rate,
         substeps=setup.substeps,
@@ -352,7 +353,7 @@ class Table1:
         out.update({k: v - self.beta_d for k, v in self.rows.items()})
         return out
 
-    def format(self, digits: int = 3) -> str:
+    def format(self, digits: int = 4) -> str:
         """Table 1's layout: one column per point, one row per controller, with error stats."""
         head = f"{'':<14}" + "".join(f"{i + 1:>9}" for i in range(self.beta_d.size))
         head += f"{'mean|e|':>10}{'max|e|':>9}"
@@ -534,6 +535,29 @@ def gain_curve(
         for s in scales
     ]
     return run_cases(cases, executor, progress, desc="gain curve")
+
+
+def noise_curve(
+    setup_path: str | Path,
+    noise_deg: list[float],
+    *,
+    controllers: tuple[str, ...] = ("paper-pd",),
+    executor: Executor | None = None,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """The paper's measuring-accuracy remark: error against attitude noise (deg, per axis;
+    position noise scaled alongside at 2 mm per degree)."""
+    cases = [
+        {
+            "setup": str(setup_path),
+            "controller": c,
+            "tag": (c, float(a)),
+            "sensor": {"attitude_noise": math.radians(a), "position_noise": 2e-3 * a, "seed": 7},
+        }
+        for c in controllers
+        for a in noise_deg
+    ]
+    return run_cases(cases, executor, progress, desc="noise curve")
 
 
 def attachment_curve(
