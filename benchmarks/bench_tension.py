@@ -4,7 +4,8 @@ Every method solves the same QP (t_ref = middle of the limits, W = I, limits 1..
 of pitch -80..80 deg with yaw and roll varying slowly, against gravity plus the 28.8 m/s aero
 load, and gets the same precomputed structure matrices and wrenches (except the row that
 includes A(X)). Baseline: quadprog through ``qpsolvers.solve_qp``, one call per pose, the way a
-per-pose QP toolbox works. ``ratio_to_baseline`` is the speed-up (baseline time / row time).
+per-pose QP toolbox works (raw qpsolvers rows have no checks and OSQP's there runs with
+qpsolvers' default tolerances). ``ratio_to_baseline`` is the speed-up (baseline / row time).
 
 OSQP rows, all through :class:`wdpss_opt.tension.TensionSolver` (checks included):
 
@@ -62,15 +63,26 @@ def _loop(solver: TensionSolver, A, w, reset: bool = False) -> np.ndarray:
 
 
 def _raw_qpsolvers(name: str, spec, A, b) -> np.ndarray:
+    """``qpsolvers.solve_qp`` pose by pose (sparse matrices for the sparse solvers, built per
+    pose as a caller of a per-pose toolbox would)."""
     import qpsolvers
+    import scipy.sparse as sp
 
     q = -spec.W @ spec.t_ref
-    return np.array(
-        [
-            qpsolvers.solve_qp(spec.W, q, A=A[k], b=b[k], lb=spec.t_min, ub=spec.t_max, solver=name)
+    lo, hi = spec.t_min, spec.t_max
+    if name in qpsolvers.dense_solvers:
+        solve = [
+            qpsolvers.solve_qp(spec.W, q, A=A[k], b=b[k], lb=lo, ub=hi, solver=name)
             for k in range(A.shape[0])
         ]
-    )
+    else:
+        solve = [
+            qpsolvers.solve_qp(
+                sp.csc_matrix(spec.W), q, A=sp.csc_matrix(A[k]), b=b[k], lb=lo, ub=hi, solver=name
+            )
+            for k in range(A.shape[0])
+        ]
+    return np.array(solve)
 
 
 def _osqp_stats(solver: TensionSolver, A, w) -> tuple[float, float]:
@@ -131,12 +143,14 @@ def run(quick: bool = False) -> dict:
         "daqp, qpsolvers.solve_qp per pose": lambda: tensions.__setitem__(
             "daqp raw", _raw_qpsolvers("daqp", spec, A, -w)
         ),
+        "osqp, qpsolvers.solve_qp per pose": lambda: _raw_qpsolvers("osqp", spec, A, -w),
         "quadprog in TensionSolver (checks included)": lambda: tensions.__setitem__(
             "quadprog TS", _loop(TensionSolver(robot, "quadprog", include_gravity=False), A, w)
         ),
         "A(X) and gravity, batched (CasADi map)": lambda: pose_data(robot, Pn),
     }
     slow = {COLD, BASELINE, "quadprog in TensionSolver (checks included)"}
+    slow.add("osqp, qpsolvers.solve_qp per pose")
     rows = {
         name: scaled(timeit(fn, 1 if (quick and name in slow) else repeats), N / 1e6)
         for name, fn in cases.items()
