@@ -13,7 +13,7 @@ from . import polygon
 from .check import verified
 from .infeasible import diagnose, pose_text
 from .osqp_backend import OsqpBackend
-from .problem import _finite, _pose_data, make_spec, pose, structure, wrench
+from .problem import finite, make_spec, pose, pose_evaluator, structure, wrench
 from .problem import poses as _poses
 from .qpsolvers_backend import QpsolversBackend, check_solver
 from .result import Status, TensionBatch, TensionResult
@@ -61,7 +61,7 @@ class TensionSolver:
             self._backend = None
         else:
             self._backend = QpsolversBackend(self.spec, solver)
-        self._data = _pose_data(robot)
+        self._data = pose_evaluator(robot)
 
     def reset(self) -> None:
         """Forget the warm start (the next OSQP solve sets OSQP up anew and starts cold)."""
@@ -108,7 +108,7 @@ class TensionSolver:
             return TensionResult(Status(st[0]), t_, res, float(mg[0]), 0, dt, "polygon", msg[0])
         kind, x, y, iters, extra = self._backend.solve(A, b)
         out = None
-        if kind in ("solved", "max_iter") and x is not None and _finite(x):
+        if kind in ("solved", "max_iter") and x is not None and finite(x):
             kkt = self._backend.kkt if self.solver == "osqp" else None
             out = verified(self.spec, A, b, x, y, kkt)
         if out is not None:

@@ -63,6 +63,7 @@ class OsqpBackend:
         self._P = sp.triu(sp.csc_matrix(spec.W), format="csc")
         self._osqp = None  # osqp.OSQP
         self._ext = None  # its compiled solver, when exposed
+        self._S = None  # osqp.SolverStatus, set with the instance
         self.last_run_time = 0.0
 
     def _setup(self) -> None:

@@ -41,7 +41,7 @@ class Spec:
     grad_tol: float
 
 
-def _finite(a: np.ndarray) -> bool:
+def finite(a: np.ndarray) -> bool:
     """All entries finite (a NaN or inf makes the sum non-finite; a huge sum is re-checked)."""
     s = float(a.sum())
     return s - s == 0.0 or bool(np.isfinite(a).all())
@@ -53,7 +53,7 @@ def _vec(name: str, value, n: int) -> np.ndarray:
         a = np.full(n, float(a))
     if a.shape != (n,):
         raise InputError(f"{name}: expected a scalar or shape ({n},), got shape {a.shape}")
-    if not _finite(a):
+    if not finite(a):
         raise InputError(f"{name}: contains NaN or inf")
     return a
 
@@ -65,12 +65,12 @@ def _weights(W, n: int) -> tuple[np.ndarray, bool]:
     if a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape == (n,):
-        if not _finite(a) or np.any(a <= 0):
+        if not finite(a) or np.any(a <= 0):
             raise InputError(f"W: diagonal weights must be finite and positive, got {a.tolist()}")
         return np.diag(a), True
     if a.shape != (n, n):
         raise InputError(f"W: expected shape ({n},) or ({n}, {n}), got {a.shape}")
-    if not _finite(a):
+    if not finite(a):
         raise InputError("W: contains NaN or inf")
     if not np.allclose(a, a.T, rtol=0, atol=1e-12 * max(1.0, np.abs(a).max())):
         raise InputError("W: must be symmetric")
@@ -128,7 +128,7 @@ def poses(name: str, X) -> np.ndarray:
         raise InputError(
             f"{name}: expected a pose of shape (6,) or poses (N, 6), got {np.shape(X)}"
         )
-    if not _finite(a):
+    if not finite(a):
         raise InputError(f"{name}: pose contains NaN or inf")
     return a
 
@@ -138,7 +138,7 @@ def pose(name: str, X) -> np.ndarray:
     a = np.asarray(X, dtype=float)
     if a.shape != (6,):
         raise InputError(f"{name}: expected a pose of shape (6,), got {np.shape(X)}")
-    if not _finite(a):
+    if not finite(a):
         raise InputError(f"{name}: pose contains NaN or inf")
     return a
 
@@ -149,7 +149,7 @@ def wrench(name: str, w, N: int | None) -> np.ndarray:
     if not (a.shape == (6,) or (N is not None and a.shape == (N, 6))):
         want = "(6,)" if N is None else f"(6,) or ({N}, 6)"
         raise InputError(f"{name}: expected shape {want}, got {a.shape}")
-    if not _finite(a):
+    if not finite(a):
         raise InputError(f"{name}: wrench contains NaN or inf")
     return a
 
@@ -160,7 +160,7 @@ def structure(name: str, A, n: int, N: int | None = None) -> np.ndarray:
     want = (6, n) if N is None else (N, 6, n)
     if a.shape != want:
         raise InputError(f"{name}: expected a structure matrix of shape {want}, got {a.shape}")
-    if not _finite(a):
+    if not finite(a):
         raise InputError(f"{name}: structure matrix contains NaN or inf")
     return a
 
@@ -205,7 +205,9 @@ class _PoseData:
 _DATA: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _pose_data(robot) -> _PoseData:
+def pose_evaluator(robot) -> _PoseData:
+    """The robot's cached evaluator of A and gravity (``.one(X)``, ``.many(P)``; not thread-safe:
+    ``.one`` reuses its buffers)."""
     entry = _DATA.get(robot)
     if entry is None:
         entry = _DATA[robot] = _PoseData(robot)
@@ -215,5 +217,5 @@ def _pose_data(robot) -> _PoseData:
 def pose_data(robot, X) -> tuple[np.ndarray, np.ndarray]:
     """Structure matrix and gravity wrench: (6, n), (6,) for one pose; (N, 6, n), (N, 6) for N."""
     if np.ndim(X) == 1:
-        return _pose_data(robot).one(pose("X", X))
-    return _pose_data(robot).many(poses("X", X))
+        return pose_evaluator(robot).one(pose("X", X))
+    return pose_evaluator(robot).many(poses("X", X))
