@@ -43,8 +43,8 @@ def run(quick: bool = False) -> dict:
     T = 1.0 if quick else 3.0
     cases = {
         "paper PD (Eq. 7, exact v)": ("paper-pd", {}),
-        "PD + OSQP (lean instance)": ("pd-qp", {}),
-        "PD + OSQP (TensionSolver)": ("pd-qp", {"backend": "tension-solver"}),
+        "PD + OSQP (TensionSolver)": ("pd-qp", {}),
+        "PD + OSQP (plain osqp.OSQP wrapper)": ("pd-qp", {"backend": "osqp"}),
         "computed torque + OSQP": ("ctc", {}),
         "MPC H=10": ("mpc", {"horizon": 10}),
         "MPC H=20": ("mpc", {"horizon": 20}),
@@ -80,7 +80,7 @@ def run(quick: bool = False) -> dict:
     base = rows["paper PD (Eq. 7, exact v)"]["median"]
     for r in rows.values():
         r["ratio_to_baseline"] = base / r["median"]
-    pdqp = rows["PD + OSQP (lean instance)"]["median"]
+    pdqp = rows["PD + OSQP (TensionSolver)"]["median"]
     mpc20 = rows["MPC H=20"]["median"]
     extra["real_time_factor_ctc_loop"] = rtf
     extra["plant_real_time_factor"] = 1e3 / rows["plant: one 1 ms period (RK4 x4)"]["median"]

@@ -399,3 +399,20 @@ def test_monte_carlo_through_an_executor_matches_serial():
     assert [s["max_attack_error_deg"] for s in serial] == [p["max_attack_error_deg"] for p in par]
     assert serial[0]["max_attack_error_deg"] != serial[1]["max_attack_error_deg"]  # new draws
     assert all(s["slack_events"] == 0 for s in serial)
+
+
+def test_tracking_doc_example_runs(monkeypatch):
+    import contextlib
+    import io
+    import re
+
+    from conftest import ROOT
+
+    monkeypatch.chdir(ROOT)
+    text = (ROOT / "docs" / "tracking.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", text, flags=re.S)[0]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "docs/tracking.md", "exec"), {})
+    err, slack = re.findall(r"([-+.\de]+) rad, slack events (\d+)", out.getvalue())[0]
+    assert 0 < float(err) < 1e-5 and int(slack) == 0

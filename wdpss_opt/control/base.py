@@ -130,14 +130,14 @@ class Controller:
 class Distributor:
     """Tensions ``t`` with ``A t = w`` and ``t_min <= t <= t_max``, nearest to ``t_ref``.
 
-    ``backend="osqp"`` (default): one lean OSQP instance (the QP of ``wdpss_opt.tension``:
-    ``min 1/2 |t - t_ref|^2``, constraints ``[A; I]`` on a fixed sparsity pattern, updated and
-    warm-started per call, polished); the answer is accepted only if OSQP's polish succeeded,
-    every tension is within its limits (to 1e-9 N, then clipped) and the wrench residual is below
-    1e-6. About 50 us per call on the paper rig. ``backend="tension-solver"`` uses
-    :class:`wdpss_opt.tension.TensionSolver` (same QP, with an exact active-set re-check of every
-    answer, about 5x slower). ``solve`` returns ``(t, ok, message)``; when not ok, t is the
-    solver's best point clipped to the limits, and the caller records the status.
+    ``backend="tension-solver"`` (default): :class:`wdpss_opt.tension.TensionSolver` with
+    ``include_gravity=False``: one warm OSQP instance on a fixed sparsity pattern, every answer
+    re-verified exactly (active set, KKT), about 35 us per call on the paper rig.
+    ``backend="osqp"``: a plain OSQP instance through the public ``osqp.OSQP`` wrapper (same QP
+    ``min 1/2 |t - t_ref|^2``, constraints ``[A; I]``, polished; accepted when solved, inside
+    the limits to 1e-9 N and with a wrench residual below 1e-6), kept for comparison in the
+    benchmark. ``solve`` returns ``(t, ok, message)``; when not ok, t is the solver's best
+    point clipped to the limits, and the caller records the status.
     """
 
     def __init__(
@@ -145,7 +145,7 @@ class Distributor:
         robot: Robot,
         t_ref: np.ndarray | None = None,
         margin: float = 0.0,
-        backend: str = "osqp",
+        backend: str = "tension-solver",
     ) -> None:
         self.robot = robot
         self.n = n = robot.n_wires

@@ -45,7 +45,7 @@ class ComputedTorque(Controller):
         t_ref: preferred tensions (default: middle of the limits).
         margin: N kept inside the tension limits in the distribution (covers the change of the
             tension within a control period under the zero-order hold).
-        backend: "osqp" (lean OSQP) or "tension-solver" (see :class:`Distributor`).
+        backend: "tension-solver" (default) or "osqp" (see :class:`Distributor`).
     """
 
     name = "ctc"
@@ -58,7 +58,7 @@ class ComputedTorque(Controller):
         kv: Any = None,
         t_ref: np.ndarray | None = None,
         margin: float = 0.5,
-        backend: str = "osqp",
+        backend: str = "tension-solver",
     ) -> None:
         super().__init__()
         w = np.broadcast_to(np.asarray(wn, dtype=float), (2,))

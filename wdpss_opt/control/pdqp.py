@@ -31,7 +31,7 @@ class PDQP(Controller):
         kp: N/m and N m/rad (scalar, 2, 6 values or 6x6); kv: N s/m and N m s/rad.
         t_ref: preferred tensions of the distribution (default: middle of the limits).
         margin: N kept inside the tension limits by the distribution.
-        backend: "osqp" (lean OSQP) or "tension-solver" (see :class:`Distributor`).
+        backend: "tension-solver" (default) or "osqp" (see :class:`Distributor`).
     """
 
     name = "pd-qp"
@@ -42,7 +42,7 @@ class PDQP(Controller):
         kv: Any = (140.0, 40.0),
         t_ref: np.ndarray | None = None,
         margin: float = 0.0,
-        backend: str = "osqp",
+        backend: str = "tension-solver",
     ) -> None:
         super().__init__()
         self.Kp, self.Kv = gain_matrix("kp", kp), gain_matrix("kv", kv)

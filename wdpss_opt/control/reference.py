@@ -62,16 +62,20 @@ class _AxisReference:
     def _profile(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def _profile_scalar(self, t: float) -> tuple[float, float, float]:
+        th, rt, ac = self._profile(np.array([t]))
+        return float(th[0]), float(rt[0]), float(ac[0])
+
     def sample(self, t: Any):
         scalar = isinstance(t, float | int) or np.ndim(t) == 0
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
-        th, rt, ac = self._profile(tt)
         k = self.axis_index
-        if scalar:
+        if scalar:  # the controllers' hot path: plain floats
             X = self.X0.copy()
             Xd, Xdd = np.zeros(6), np.zeros(6)
-            X[k], Xd[k], Xdd[k] = th[0], rt[0], ac[0]
+            X[k], Xd[k], Xdd[k] = self._profile_scalar(float(t))
             return X, Xd, Xdd, None
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        th, rt, ac = self._profile(tt)
         n = tt.shape[0]
         X = np.tile(self.X0, (n, 1))
         Xd, Xdd = np.zeros((n, 6)), np.zeros((n, 6))
@@ -152,6 +156,23 @@ class Ramp(_AxisReference):
         moving = (t >= self.hold_before) & (t <= self.hold_before + T)
         rt = np.where(moving, rt, 0.0)
         ac = np.where(moving, ac, 0.0)
+        return self.start + self.sign * th, self.sign * rt, self.sign * ac
+
+    def _profile_scalar(self, t: float) -> tuple[float, float, float]:
+        w, r, T = self.rate, self.ramp, self.ramp_time
+        s = min(max(t - self.hold_before, 0.0), T)
+        moving = self.hold_before <= t <= self.hold_before + T
+        if r > 0 and (s < r or s > T - r):
+            u = s if s < r else T - s
+            c, sn = math.cos(2 * math.pi * u / r), math.sin(2 * math.pi * u / r)
+            up = w * (u * u / (2 * r) + r / (4 * math.pi**2) * (c - 1.0))
+            rt, ac = w * (u / r - sn / (2 * math.pi)), w / r * (1.0 - c)
+            th = up if s < r else abs(self.end - self.start) - up
+            ac = ac if s < r else -ac
+        else:
+            th, rt, ac = w * r / 2 + w * (s - r), w, 0.0
+        if not moving:
+            rt = ac = 0.0
         return self.start + self.sign * th, self.sign * rt, self.sign * ac
 
     def time_of(self, angle: Any) -> np.ndarray:
