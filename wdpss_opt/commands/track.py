@@ -85,7 +85,7 @@ def _print_summary(s: dict) -> None:
     print(
         f"{s['controller']}: attack-angle error max {s['max_attack_error_deg']:.4g} deg, "
         f"rms {s['rms_attack_error_deg']:.3g} deg; position error max "
-        f"{s['max_position_error_mm']:.3g} mm; tensions {s['min_tension']:.2f} .. "
+        f"{s['max_position_error_mm']:.3g} mm; tensions {s['min_tension']:.4f} .. "
         f"{s['max_tension']:.2f} N ({'within' if s['within_limits'] else 'OUTSIDE'} limits); "
         f"slack events {s['slack_events']}; degraded controller steps {s['failed_steps']}; "
         f"controller {s['controller_us_median']:.0f} us/step{div}"
