@@ -165,12 +165,9 @@ def _mc(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
             f"limits {all(r['within_limits'] for r in rows)}"
         )
     results["monte_carlo"] = allrows
-    import matplotlib
+    from ..plots import figure, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig, ax = figure(figsize=(6.5, 4))
     for c, rows in allrows.items():
         e = np.sort([r["max_attack_error_deg"] for r in rows])
         ax.semilogx(e, np.arange(1, e.size + 1) / e.size, "o-", label=c)
@@ -180,8 +177,7 @@ def _mc(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
     ax.set_title(f"Monte Carlo, {n} runs: 1 mm joint errors, 0.05 deg / 0.1 mm noise", fontsize=9)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "tracking_monte_carlo.png", dpi=110)
-    plt.close(fig)
+    save(fig, out / "tracking_monte_carlo.png")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,4 +1,4 @@
-"""Plots of tracking runs (matplotlib, Agg backend, imported inside each function)."""
+"""Plots of tracking runs (matplotlib Figure objects via :mod:`wdpss_opt.plots`, no pyplot)."""
 
 from __future__ import annotations
 
@@ -7,24 +7,15 @@ from typing import Any
 
 import numpy as np
 
+from ..plots import figure, save
 from ..sim import SimResult
 
 __all__ = ["plot_run", "plot_errors", "plot_tensions", "plot_table1", "plot_curve"]
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_run(res: SimResult, path: str | Path, title: str = "") -> Path:
     """Attack angle and its error, and plant tensions with their limits, against time."""
-    plt = _plt()
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig, ax = figure(3, 1, figsize=(8, 8), sharex=True)
     ax[0].plot(res.t, np.degrees(res.attack_angle()), label="plant")
     ax[0].plot(
         res.t,
@@ -40,9 +31,7 @@ def plot_run(res: SimResult, path: str | Path, title: str = "") -> Path:
     ax[2].set_xlabel("time (s)")
     fig.suptitle(title or f"{res.controller}: slack events {res.slack_events}")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def _tension_axes(ax, res: SimResult) -> None:
@@ -59,8 +48,7 @@ def _tension_axes(ax, res: SimResult) -> None:
 
 def plot_errors(results: dict[str, SimResult], path: str | Path, title: str = "") -> Path:
     """Attack-angle error (deg) against time, one line per controller, log scale of |e|."""
-    plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    fig, ax = figure(2, 1, figsize=(8, 6.5), sharex=True)
     for name, res in results.items():
         e = np.degrees(res.attack_error())
         ax[0].plot(res.t, e, lw=1, label=name)
@@ -71,31 +59,25 @@ def plot_errors(results: dict[str, SimResult], path: str | Path, title: str = ""
     ax[0].legend()
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def plot_tensions(results: dict[str, SimResult], path: str | Path, title: str = "") -> Path:
     """Plant tensions against time with the limits, one panel per controller."""
-    plt = _plt()
     k = len(results)
-    fig, ax = plt.subplots(k, 1, figsize=(8, 2.4 * k + 0.6), sharex=True, squeeze=False)
+    fig, ax = figure(k, 1, figsize=(8, 2.4 * k + 0.6), sharex=True, squeeze=False)
     for a, (name, res) in zip(ax[:, 0], results.items(), strict=True):
         _tension_axes(a, res)
         a.set_title(f"{name} (slack events: {res.slack_events})", fontsize=9)
     ax[-1, 0].set_xlabel("time (s)")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def plot_table1(tab: Any, path: str | Path, title: str = "") -> Path:
     """Table 1 comparison: achieved minus desired attack angle at the 10 points."""
-    plt = _plt()
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    fig, ax = figure(1, 2, figsize=(11, 4))
     e = tab.errors()
     x = np.arange(tab.beta_d.size)
     width = 0.8 / len(e)
@@ -110,9 +92,7 @@ def plot_table1(tab: Any, path: str | Path, title: str = "") -> Path:
     ax[1].set_ylabel("|error| (deg), log")
     fig.suptitle(title or "Table 1: the paper's PD result and this toolkit's controllers")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def plot_curve(
@@ -125,8 +105,7 @@ def plot_curve(
     hline: float | None = None,
 ) -> Path:
     """Curves ``name -> (x, y, yerr or None)`` on log-log axes (an error against a parameter)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = figure(figsize=(6.5, 4.5))
     for name, (x, y, yerr) in series.items():
         if yerr is None:
             ax.plot(x, y, "o-", label=name)
@@ -143,6 +122,4 @@ def plot_curve(
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)

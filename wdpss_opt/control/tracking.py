@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, ScenarioError
+from ..fields import Fields, read_toml
 from ..model import Robot
 from ..sim import FastFunction, SensorModel, SimResult, perturbed_geometry, simulate
 from .base import Controller
@@ -147,24 +147,11 @@ def _err(src: str, field: str, reason: str) -> ScenarioError:
 
 
 def _keys(src: str, where: str, table: Any, allowed: set[str]) -> dict:
-    if not isinstance(table, dict):
-        raise _err(src, where, "must be a table")
-    bad = sorted(set(table) - allowed)
-    if bad:
-        raise _err(
-            src,
-            f"{where}.{bad[0]}" if where else bad[0],
-            f"unknown key (allowed: {', '.join(sorted(allowed))})",
-        )
-    return table
+    return Fields(src, ScenarioError).keys(where, table, allowed)
 
 
 def _num(src: str, field: str, v: Any, lo: float | None = None, strict: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise _err(src, field, f"must be a finite number, got {v!r}")
-    if lo is not None and (v < lo or (strict and v == lo)):
-        raise _err(src, field, f"must be {'>' if strict else '>='} {lo}, got {v}")
-    return float(v)
+    return Fields(src, ScenarioError).number(field, v, lo=lo, strict_lo=strict)
 
 
 def load_tracking(path: str | Path) -> TrackingSetup:
@@ -172,12 +159,7 @@ def load_tracking(path: str | Path) -> TrackingSetup:
     from ..scenario import load_scenario
 
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except OSError as exc:
-        raise _err(str(p), "<file>", f"cannot be read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise _err(str(p), "<file>", f"is not valid TOML ({exc})") from None
+    data = read_toml(p, ScenarioError)
     src = str(p)
     if "scenario" not in data:  # a planner scenario file: tracking defaults
         sc = load_scenario(p)
@@ -312,7 +294,8 @@ def run(
         else controller
     )
     plant_load, ctrl_load = setup.loads()
-    T = duration or setup.duration or setup.reference.duration + 2.0 / setup.rate
+    rate = overrides.get("rate", setup.rate)
+    T = duration or setup.duration or setup.reference.duration + 2.0 / rate
     kw = dict(
         rate=setup.rate,
         substeps=setup.substeps,
