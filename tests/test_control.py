@@ -416,3 +416,20 @@ def test_tracking_doc_example_runs(monkeypatch):
         exec(compile(code, "docs/tracking.md", "exec"), {})
     err, slack = re.findall(r"([-+.\de]+) rad, slack events (\d+)", out.getvalue())[0]
     assert 0 < float(err) < 1e-5 and int(slack) == 0
+
+
+def test_run_duration_follows_a_rate_override(monkeypatch):
+    from wdpss_opt.control import tracking
+
+    setup = tracking.load_tracking(PROBLEMS / "track_paper.toml")
+    seen = {}
+
+    def fake_simulate(plant, ctrl, reference, T, **kw):
+        seen["T"], seen["rate"] = T, kw["rate"]
+        return None
+
+    monkeypatch.setattr(tracking, "simulate", fake_simulate)
+    tracking.run(setup, "ctc", rate=500.0)
+    assert seen["rate"] == 500.0
+    # the run covers the reference plus two periods of the rate actually used
+    assert seen["T"] == pytest.approx(setup.reference.duration + 2.0 / 500.0, abs=1e-12)
