@@ -35,6 +35,24 @@ def test_readme_python_example_runs(monkeypatch):
     np.testing.assert_allclose(printed, [0.0, 30.0, 0.0], atol=1e-6)
 
 
+def test_all_readme_python_blocks_run_in_sequence(tmp_path, monkeypatch):
+    # a user pastes the blocks one after the other, in a folder of their own
+    (tmp_path / "problems").symlink_to(ROOT / "problems")
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    with contextlib.redirect_stdout(io.StringIO()):
+        for k, code in enumerate(_blocks(README, "python")):
+            exec(compile(code, f"README.md block {k}", "exec"), ns)
+    from wdpss_opt.planning import Plan
+
+    saved = Plan.load(tmp_path / "sweep.npz")
+    np.testing.assert_allclose(saved.X, ns["p"].X)
+    assert (tmp_path / "sweep.png").stat().st_size > 10_000
+    res = ns["res"]
+    assert res.ok and np.all(res.tensions >= ns["robot"].tension_min - 1e-12)
+    np.testing.assert_allclose(ns["batch"].tensions[0], res.tensions, atol=1e-6)
+
+
 def test_model_doc_example_runs():
     code = _blocks((ROOT / "docs" / "model.md").read_text(), "python")[-1]
     cwd = os.getcwd()
