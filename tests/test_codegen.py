@@ -505,16 +505,7 @@ def test_bad_requests_give_clear_errors(tmp_path):
 def test_seven_wire_rig_is_refused(robot):
     g = robot.geometry
     keep = [0, 1, 2, 3, 4, 6, 7]
-    g7 = dataclasses.replace(
-        g,
-        base=g.base[keep],
-        attach=g.attach[keep],
-        actuator_inertia=g.actuator_inertia[keep],
-        actuator_damping=g.actuator_damping[keep],
-        tension_min=g.tension_min[keep],
-        tension_max=g.tension_max[keep],
-        wire_names=tuple(g.wire_names[i] for i in keep),
-    )
+    g7 = g.select_wires(keep)
     with pytest.raises(TopologyError, match="needs 8 wires.*has 7"):
         generate(g7, "/nonexistent/never-written")
 

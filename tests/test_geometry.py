@@ -193,3 +193,17 @@ def test_unreadable_and_invalid_toml(tmp_path):
 def test_error_is_a_value_error():
     with pytest.raises(ValueError):
         Geometry.from_file("/nonexistent/rig.toml")
+
+
+def test_select_wires_keeps_the_chosen_wires():
+    from wdpss_opt import Robot
+
+    full = Robot.from_file(PAPER)
+    keep = [7, 0, 1, 2, 3, 4, 6]
+    sub = Robot(full.geometry.select_wires(keep))
+    X = full.home + np.r_[0.01, 0.02, -0.03, 0.1, 0.2, 0.3]
+    np.testing.assert_array_equal(sub.lengths(X), full.lengths(X)[keep])
+    np.testing.assert_array_equal(sub.structure_matrix(X), full.structure_matrix(X)[:, keep])
+    assert sub.geometry.wire_names[0] == "8 right-tail"
+    with pytest.raises(GeometryError, match="at least 7"):
+        full.geometry.select_wires([0, 1, 2, 3, 4, 5])

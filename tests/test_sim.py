@@ -58,16 +58,7 @@ def test_slack_wire_equals_the_rig_without_it(robot):
     rng = np.random.default_rng(1)
     for i in (0, 4, 7):
         keep = [k for k in range(8) if k != i]
-        g7 = dataclasses.replace(
-            g,
-            base=g.base[keep],
-            attach=g.attach[keep],
-            actuator_inertia=g.actuator_inertia[keep],
-            actuator_damping=g.actuator_damping[keep],
-            tension_min=g.tension_min[keep],
-            tension_max=g.tension_max[keep],
-            wire_names=tuple(g.wire_names[k] for k in keep),
-        )
+        g7 = g.select_wires(keep)
         f7 = Robot(g7).functions["forward_dynamics_twist"]
         X, R, v, w = _state(robot, rng)
         tau, we = rng.uniform(5, 50, 8), rng.normal(0, 2, 6)

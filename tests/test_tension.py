@@ -2,25 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import LITERAL
 from scipy.optimize import linprog
 
 from wdpss_opt import tension as T
 from wdpss_opt.errors import InfeasibleError, InputError
 from wdpss_opt.model import Robot
 from wdpss_opt.rotations import rot_zyx_np
-
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "problems" / "wdpss8_paper.toml"
-LITERAL = ROOT / "problems" / "wdpss8_paper_literal.toml"
-
-
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot.from_file(PAPER)
 
 
 @pytest.fixture(scope="module")

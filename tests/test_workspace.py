@@ -2,25 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import LITERAL, PAPER
 from scipy.optimize import linprog
 
 from wdpss_opt import loads
 from wdpss_opt import workspace as ws
 from wdpss_opt.cli import main
 from wdpss_opt.model import Robot
-
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "problems" / "wdpss8_paper.toml"
-LITERAL = ROOT / "problems" / "wdpss8_paper_literal.toml"
-
-
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot.from_file(PAPER)
 
 
 def _lp_feasible(robot, X, V, t_min, t_max) -> bool:

@@ -88,6 +88,20 @@ class Geometry:
         """Read and validate a TOML geometry file."""
         return from_dict(read_toml(path, GeometryError), source=str(path))
 
+    def select_wires(self, keep) -> Geometry:
+        """The same rig with only the wires ``keep`` (indices, in the order given)."""
+        keep = [int(i) for i in keep]
+        return dataclasses.replace(
+            self,
+            base=self.base[keep],
+            attach=self.attach[keep],
+            actuator_inertia=self.actuator_inertia[keep],
+            actuator_damping=self.actuator_damping[keep],
+            tension_min=self.tension_min[keep],
+            tension_max=self.tension_max[keep],
+            wire_names=tuple(self.wire_names[i] for i in keep),
+        )
+
     def with_reference(self, new_ref_body: np.ndarray) -> Geometry:
         """The same physical rig described with another body reference point.
 
@@ -155,7 +169,9 @@ def _validate(g: Geometry) -> None:
     f = Fields(g.source, GeometryError)
     n = g.base.shape[0] if g.base.ndim == 2 else 0
     if g.base.ndim != 2 or g.base.shape[1] != 3 or n < 7:
-        f.fail("wires", f"need an (n >= 7, 3) array of base joints, got {g.base.shape}")
+        f.fail(
+            "wires", f"a 6-DOF rig needs at least 7 wires, got base joints of shape {g.base.shape}"
+        )
     if g.attach.shape != g.base.shape:
         f.fail("wires", "base and attach arrays differ in shape")
     for name, arr in [
