@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+import qpsolvers
 from conftest import PROBLEMS
 
 from wdpss_opt import sim
@@ -24,8 +25,6 @@ from wdpss_opt.control import (
 )
 from wdpss_opt.errors import InputError
 from wdpss_opt.rotations import rot_zyx_np
-
-qpsolvers = pytest.importorskip("qpsolvers")
 
 
 def _random_state(robot, rng):
