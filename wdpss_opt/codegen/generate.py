@@ -15,6 +15,7 @@ import textwrap
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -41,6 +42,7 @@ class CodegenResult:
     files: tuple[str, ...]
     functions: tuple[CFunction, ...]
     pd: CFunction | None
+    mpc_qp: Any = None  # MpcQpResult of the sub-folder mpc_qp/, when asked for
 
 
 def as_robot(problem: Robot | Geometry | str | Path) -> Robot:
@@ -77,6 +79,8 @@ def generate(
     folder: str | Path,
     *,
     pd: CFunction | None | bool = True,
+    mpc_horizon: int | None = None,
+    mpc_rate: float = 1000.0,
 ) -> CodegenResult:
     """Generate the C library of a rig into ``folder`` (created if needed).
 
@@ -86,6 +90,9 @@ def generate(
         pd: ``True`` (default) adds the paper's PD step with default gains
             (:func:`wdpss_opt.codegen.pd.pd_function`), ``False``/``None`` leaves it out, or pass
             a :class:`CFunction` built by :func:`wdpss_opt.codegen.pd.pd_function`.
+        mpc_horizon: if given, also the MPC's QP with this horizon as OSQP's generated solver,
+            in the sub-folder ``mpc_qp/`` (:func:`wdpss_opt.codegen.mpc_qp.generate_mpc_qp`,
+            control rate ``mpc_rate`` Hz); its own Makefile builds it.
 
     Returns:
         A :class:`CodegenResult`.
@@ -93,8 +100,13 @@ def generate(
     Raises:
         GeometryError: the geometry file is invalid. TopologyError: not 8 wires (the C tension
         solver handles redundancy 2). CodegenError: the folder cannot be written.
+        InputError: a bad ``mpc_horizon`` or ``mpc_rate``.
     """
     robot = as_robot(problem)
+    if mpc_horizon is not None:
+        from .mpc_qp import check_horizon
+
+        check_horizon(mpc_horizon, mpc_rate)
     if robot.n_wires != 8:
         raise TopologyError(
             f"C code generation needs 8 wires (redundancy 2, the exact polygon tension solver); "
@@ -114,7 +126,12 @@ def generate(
         texts[name] = _template(name)
     texts["README.md"] = render_readme(robot, funcs, pd)
     out = _write_all(Path(folder), texts)
-    return CodegenResult(out, tuple(sorted(texts)), funcs, pd)
+    mpc = None
+    if mpc_horizon is not None:
+        from .mpc_qp import generate_mpc_qp
+
+        mpc = generate_mpc_qp(robot, out / "mpc_qp", mpc_horizon, rate=mpc_rate)
+    return CodegenResult(out, tuple(sorted(texts)), funcs, pd, mpc)
 
 
 # --------------------------------------------------------------------------- writing files

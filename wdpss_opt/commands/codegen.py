@@ -31,6 +31,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="PD damping: 1, 2 (N s/m, N m s/rad) or 6 diagonal values; default %(default)s",
     )
     p.add_argument("--no-pd", action="store_true", help="leave the PD step out")
+    p.add_argument(
+        "--mpc-horizon",
+        type=int,
+        metavar="H",
+        default=None,
+        help="also write the MPC's QP (horizon H) as OSQP's generated solver in OUTPUT/mpc_qp",
+    )
+    p.add_argument(
+        "--mpc-rate",
+        type=float,
+        metavar="HZ",
+        default=1000.0,
+        help="control rate of that MPC (Hz); default %(default)s",
+    )
     p.add_argument("--build", action="store_true", help="also compile it (make, system cc)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=run)
@@ -39,17 +53,28 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     robot = as_robot(args.problem)
     pd = False if args.no_pd else pd_function(robot, args.kp, args.kv)
-    result = generate(robot, args.output, pd=pd)
+    result = generate(
+        robot, args.output, pd=pd, mpc_horizon=args.mpc_horizon, mpc_rate=args.mpc_rate
+    )
+    mpc = result.mpc_qp
     if args.build:
-        log = build(result.folder)
-        for line in log.warnings:
-            print(line)
+        logs = [build(result.folder)] + ([build(mpc.folder)] if mpc is not None else [])
+        for log in logs:
+            for line in log.warnings:
+                print(line)
     if not args.quiet:
         print(f"wrote {len(result.files)} files to {result.folder}: {', '.join(result.files)}")
         names = ["wdpss_" + f.key for f in result.functions] + ["wdpss_distribute"]
         if result.pd is not None:
             names.append("wdpss_pd_step")
         print("functions: " + ", ".join(names))
+        if mpc is not None:
+            print(
+                f"MPC QP (horizon {mpc.horizon}: {mpc.n} variables, {mpc.m} rows): "
+                f"{len(mpc.files)} files in {mpc.folder}"
+            )
         if args.build:
             print(f"built {result.folder / 'example'} and {result.folder / 'libwdpss.a'}")
+            if mpc is not None:
+                print(f"built {mpc.driver} and {mpc.folder / 'libmpcqp.a'}")
     return 0

@@ -1,0 +1,298 @@
+"""The MPC's QP in C (OSQP's generated solver): C = Python OSQP = an independent solver.
+
+The MPC (H = 10) tracks the paper's sweep on the paper rig as ``problems/track_paper.toml``
+sets it up; its OSQP instance is tapped (``tap_mpc``) and the controller is stepped at 12
+control periods with perturbed measured states. A second MPC, on the rig with a 25 N tension
+ceiling and a 5 cm / 10 deg initial error (as in tests/test_control.py), gives QPs with many
+active tension limits; the solver generated for the sweep solves them too, after updating all
+of P, A, q, l and u (one pattern, any values). The generated folder is built once per module.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import subprocess
+from types import SimpleNamespace
+
+import numpy as np
+import osqp
+import pytest
+import scipy.sparse as sp
+from conftest import PAPER, PROBLEMS
+
+from wdpss_opt import Robot
+from wdpss_opt.codegen import CodegenError, build
+from wdpss_opt.codegen.mpc_qp import (
+    QPData,
+    QPTap,
+    driver_records,
+    generate_mpc_qp,
+    replay_python,
+    run_mpc_qp,
+    tap_mpc,
+    write_mpc_qp,
+)
+from wdpss_opt.control import SetPoint
+from wdpss_opt.control.mpc import MPC
+from wdpss_opt.errors import InputError
+
+qpsolvers = pytest.importorskip("qpsolvers")
+pytestmark = pytest.mark.skipif(
+    shutil.which("cc") is None or shutil.which("make") is None, reason="needs cc and make"
+)
+
+TIMES = (0.0, 0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 3.0, 3.001, 6.0, 6.001, 9.5)
+TIGHT = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 50000, "polishing": False}
+SOLVED = 1  # OSQP_SOLVED
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    from wdpss_opt.control.tracking import load_tracking
+
+    setup = load_tracking(PROBLEMS / "track_paper.toml")
+    opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}
+    mpc = MPC(horizon=10, **opts)
+    tap = tap_mpc(mpc, setup.plant, setup.reference, 1.0 / setup.rate, setup.loads()[1])
+    rng = np.random.default_rng(6)
+    deviations = []
+    for t in TIMES:
+        X, Xd, _, _ = setup.reference.sample(t)
+        d = np.r_[
+            rng.normal(0, 3e-3, 3),
+            np.radians(rng.normal(0, 2, 3)),
+            rng.normal(0, 2e-2, 3),
+            np.radians(rng.normal(0, 5, 3)),
+        ]
+        mpc.step(t, X + d[:6], Xd + d[6:])
+        deviations.append(d)
+    return SimpleNamespace(setup=setup, mpc=mpc, tap=tap, deviations=np.array(deviations))
+
+
+@pytest.fixture(scope="module")
+def ceiling(robot):
+    """QPs with active tension limits: 25 N ceiling, large initial error."""
+    r25 = Robot(dataclasses.replace(robot.geometry, tension_max=np.full(8, 25.0)))
+    mpc = MPC(horizon=10, q=(1e4, 1e4, 1.0, 1.0), margin=0.5)
+    tap = tap_mpc(mpc, r25, SetPoint(r25.home, 0.5), 1e-3)
+    for k, z in enumerate((0.05, 0.045, 0.04, 0.02, 0.01)):
+        X = r25.home + np.r_[0.0, 0.0, z, 0.0, math.radians(200 * z), 0.0]
+        mpc.step(k * 1e-3, X, np.r_[0.0, 0.0, -0.1 * k, 0.0, 0.0, 0.0])
+    return [s.qp for s in tap.solves]
+
+
+@pytest.fixture(scope="module")
+def built(sweep, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("mpcqp") / "mpc_qp"
+    res = write_mpc_qp(sweep.tap, folder)
+    log = build(folder, ("all", "mpc_qp_driver_malloc"))
+    return SimpleNamespace(res=res, log=log, folder=folder)
+
+
+def _independent(qp: QPData) -> np.ndarray:
+    """Clarabel (interior point) on the same QP: equalities, then both sides of the rest."""
+    eq = qp.l == qp.u
+    A = qp.A.tocsr()
+    G = sp.vstack([A[~eq], -A[~eq]]).tocsc()
+    h = np.r_[qp.u[~eq], -qp.l[~eq]]
+    x = qpsolvers.solve_qp(
+        qp.full_P(),
+        qp.q,
+        G,
+        h,
+        A[eq].tocsc(),
+        qp.l[eq],
+        solver="clarabel",
+        tol_gap_abs=1e-12,
+        tol_gap_rel=1e-12,
+        tol_feas=1e-12,
+    )
+    assert x is not None, "clarabel failed"
+    return x
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-12))
+
+
+# ------------------------------------------------------------------------------ the tap
+def test_the_tap_records_the_mpc_qp_of_each_period(sweep):
+    tap, mpc = sweep.tap, sweep.mpc
+    ref = mpc.qp_matrices()
+    assert tap.horizon == 10 and tap.setup.n == ref["n_variables"] == 12 * 11 + 8 * 10
+    assert tap.setup.m == ref["n_constraints"] == 12 + 12 * 10 + 8 * 10
+    assert tap.settings["eps_abs"] == mpc.eps and tap.settings["max_iter"] == mpc.max_iter
+    assert len(tap.solves) == len(TIMES)
+    prev, refreshes = tap.setup, 0
+    for s, d in zip(tap.solves, sweep.deviations, strict=True):
+        qp = s.qp
+        # the first 12 rows pin dx_0 to the measured deviation from the reference
+        np.testing.assert_allclose(qp.l[:12], d, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(qp.u[:12], qp.l[:12])
+        np.testing.assert_array_equal(qp.l[12:132], qp.u[12:132])  # dynamics: equalities
+        assert np.all(qp.l[132:] < qp.u[132:])  # tension rows: ranges
+        # every change of A's values comes with the update flag the driver acts on
+        changed = not np.array_equal(qp.A.data, prev.A.data)
+        assert s.update_A or not changed
+        refreshes += changed
+        assert not s.update_P and np.array_equal(qp.P.data, tap.setup.P.data)
+        # the recorded answer is OSQP's, to its tolerance (1e-4)
+        r = qp.A @ s.x
+        assert s.status_val == SOLVED
+        assert np.all(r >= qp.l - 1e-3) and np.all(r <= qp.u + 1e-3)
+        prev = qp
+    assert refreshes >= 3  # the Jacobians were refreshed within the sample
+    assert all(s.warm_x is not None for s in tap.solves[1:])  # warm-started from the shift
+
+
+# ------------------------------------------------------------------------------ the C solver
+def test_build_is_warning_free(built, tmp_path):
+    assert built.log.warnings == []
+    for name in ("mpc_qp_driver", "mpc_qp_driver_malloc", "libmpcqp.a"):
+        assert (built.folder / name).is_file()
+    # our driver also with stricter flags, as an error
+    cmd = ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-c"]
+    cmd += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private", "mpc_qp_driver.c"]
+    cmd += ["-o", str(tmp_path / "d.o")]
+    proc = subprocess.run(cmd, cwd=built.folder, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_c_matches_python_osqp_and_an_independent_solver(sweep, built, ceiling):
+    """Tight eps 1e-8, no polish: C = Python OSQP to 1e-6, both = Clarabel to 1e-5, relative
+    to the solution's largest entry; 12 sweep QPs, then 5 with active tension limits."""
+    seq = list(sweep.tap.solves) + ceiling
+    res = built.res
+    out = run_mpc_qp(res.driver, driver_records(seq), res.n, res.m, eps=1e-8, max_iter=50000)
+    xp, yp, status, iters = replay_python(sweep.tap, seq, settings=TIGHT)
+    assert np.all(out.exitflag == 0) and np.all(out.status_val == SOLVED)
+    assert np.all(status == SOLVED)
+    active = 0
+    for k, s in enumerate(seq):
+        qp = s if isinstance(s, QPData) else s.qp
+        xi = _independent(qp)
+        assert _rel(out.x[k], xp[k]) <= 1e-6, k
+        assert _rel(out.x[k], xi) <= 1e-5, k
+        assert _rel(xp[k], xi) <= 1e-5, k
+        r = qp.A @ xi
+        ranged = qp.l < qp.u
+        active += int(np.sum(ranged & ((r > qp.u - 1e-6) | (r < qp.l + 1e-6))))
+    assert active >= 50  # the ceiling QPs do exercise the tension limits
+    np.testing.assert_allclose(out.y, yp, rtol=0, atol=1e-6 * np.abs(yp).max())
+
+
+def test_c_replays_the_mpcs_own_solves(sweep, built):
+    """The generated settings are the MPC's (eps 1e-4, max_iter 400); with its warm starts the
+    C solver retraces Python OSQP iteration for iteration."""
+    res, solves = built.res, sweep.tap.solves
+    out = run_mpc_qp(res.driver, driver_records(solves), res.n, res.m)
+    x = np.array([s.x for s in solves])
+    assert out.iterations.tolist() == [s.iterations for s in solves]
+    assert out.status_val.tolist() == [s.status_val for s in solves]
+    assert _rel(out.x, x) <= 1e-9
+
+
+def test_no_memory_allocated_at_run_time(sweep, built, ceiling):
+    seq = list(sweep.tap.solves) + ceiling
+    exe = built.folder / "mpc_qp_driver_malloc"
+    res = built.res
+    out = run_mpc_qp(exe, driver_records(seq), res.n, res.m)
+    assert out.stderr.strip() == f"records {len(seq)} allocations 0"
+    # the counter works: one malloc and one free per self-test record
+    out = run_mpc_qp(exe, driver_records(ceiling, selftest=True), res.n, res.m)
+    assert out.stderr.strip() == f"records {len(ceiling)} allocations {2 * len(ceiling)}"
+    # and OSQP's embedded library does not even reference an allocator
+    if shutil.which("nm"):
+        syms = subprocess.run(
+            ["nm", "-u", str(built.folder / "libmpcqp.a")], capture_output=True, text=True
+        ).stdout.split()
+        assert {"malloc", "calloc", "realloc", "free"}.isdisjoint(syms)
+        assert "sqrt" in syms  # the listing is real
+
+
+def test_text_mode_and_bad_input(sweep, built):
+    res = built.res
+    rec = driver_records(sweep.tap.solves[:3])
+    binary = run_mpc_qp(res.driver, rec, res.n, res.m)
+    proc = subprocess.run(
+        [str(res.driver), "-t"], input=rec.tobytes(), capture_output=True, check=True
+    )
+    rows = np.array([line.split() for line in proc.stdout.decode().splitlines()], dtype=float)
+    np.testing.assert_array_equal(rows[:, 0], binary.status_val)
+    np.testing.assert_array_equal(rows[:, 1], binary.iterations)
+    np.testing.assert_array_equal(rows[:, 2:], binary.x)  # %.17g round-trips
+    # a truncated record stops the driver with a message
+    with pytest.raises(CodegenError, match="record 2 is incomplete"):
+        run_mpc_qp(res.driver, rec.ravel()[: res.record_in + 10], res.n, res.m)
+    proc = subprocess.run([str(res.driver), "-x"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "usage" in proc.stderr
+
+
+# ------------------------------------------------------------------------------ generation
+def test_generation_is_deterministic(tmp_path):
+    copy = tmp_path / "elsewhere" / "rig.toml"
+    copy.parent.mkdir()
+    copy.write_text(PAPER.read_text())
+    a = generate_mpc_qp(PAPER, tmp_path / "a", 10)
+    b = generate_mpc_qp(copy, tmp_path / "b" / "deeper", 10)
+    assert a.files == b.files and "osqp/wdpss_mpc_workspace.c" in a.files
+    for name in a.files:
+        text = (a.folder / name).read_text()
+        assert text == (b.folder / name).read_text(), name
+        assert "autogenerated by OSQP on" not in text and str(tmp_path) not in text
+    # OSQP itself stamps the time: the stripping is needed
+    raw = osqp.OSQP()
+    raw.setup(sp.eye(1, format="csc"), np.zeros(1), sp.eye(1, format="csc"), [0.0], [1.0])
+    raw.codegen(str(tmp_path / "raw"), parameters="matrices", extension_name=None)
+    assert "autogenerated by OSQP on" in (tmp_path / "raw" / "workspace.c").read_text()
+    # another horizon gives another solver (the test can fail)
+    c = generate_mpc_qp(PAPER, tmp_path / "c", 11)
+    for name in ("mpc_qp.h", "osqp/wdpss_mpc_workspace.c"):
+        assert (c.folder / name).read_bytes() != (a.folder / name).read_bytes()
+    assert (c.n, c.m) == (12 * 12 + 8 * 11, 12 + 12 * 11 + 8 * 11)
+
+
+def test_cli_and_generate_hook(sweep, built, tmp_path, capsys):
+    from wdpss_opt.cli import main
+    from wdpss_opt.codegen import generate
+
+    out = tmp_path / "cli"
+    args = ["codegen", str(PAPER), "-o", str(out), "--no-pd", "--mpc-horizon", "10"]
+    assert main(args + ["--build", "--quiet"]) == 0
+    assert (out / "example").is_file() and (out / "mpc_qp" / "mpc_qp_driver").is_file()
+    # the rig-level solver (generated at rest at home) carries the sweep's QPs too
+    res = built.res
+    rec = driver_records([s.qp for s in sweep.tap.solves[:2]])
+    mine = run_mpc_qp(out / "mpc_qp" / "mpc_qp_driver", rec, res.n, res.m, eps=1e-8, max_iter=50000)
+    ref = run_mpc_qp(res.driver, rec, res.n, res.m, eps=1e-8, max_iter=50000)
+    assert np.all(mine.status_val == SOLVED)
+    assert _rel(mine.x, ref.x) <= 1e-6
+    capsys.readouterr()
+    assert main(["codegen", str(PAPER), "-o", str(tmp_path / "x"), "--mpc-horizon", "0"]) == 2
+    assert "horizon must be a whole number >= 1" in capsys.readouterr().err
+    with pytest.raises(InputError, match="rate must be a positive"):
+        generate(PAPER, tmp_path / "y", pd=False, mpc_horizon=4, mpc_rate=-1.0)
+    assert not (tmp_path / "y").exists()  # refused before anything was written
+
+
+def test_bad_requests_give_clear_errors(tmp_path, robot):
+    with pytest.raises(CodegenError, match="holds no MPC setup"):
+        write_mpc_qp(QPTap(), tmp_path / "never")
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    with pytest.raises(CodegenError, match="existing file, not a folder"):
+        generate_mpc_qp(PAPER, a_file, 2)
+    with pytest.raises(InputError, match="horizon must be a whole number"):
+        generate_mpc_qp(PAPER, tmp_path / "h", 2.5)
+
+    class NoQP(MPC):
+        def _setup(self) -> None:  # sets no OSQP instance up
+            pass
+
+        def qp_matrices(self):
+            return {"P": sp.eye(2), "A": sp.eye(2), "horizon": 1}
+
+    with pytest.raises(CodegenError, match="0 of the 0 OSQP instances"):
+        tap_mpc(NoQP(horizon=1), robot, SetPoint(robot.home, 0.1), 1e-3)
