@@ -208,6 +208,110 @@ _C_ROWS = {
     "pd_step": "C PD step (law + exact v)",
 }
 
+_MPC = "MPC QP H=10 (paper sweep)"
+_C_MPC = f"C {_MPC}, OSQP generated: update + solve"
+_C_MPC_SOLVE = f"C {_MPC}, OSQP generated: solve only"
+_PY_MPC = f"Python {_MPC}, OSQP: update + solve"
+_PY_MPC_SOLVE = f"Python {_MPC}, OSQP: solve only"
+
+
+def _mpc_sequence(n: int):
+    """The MPC (H = 10) on the paper sweep, tapped, stepped for n periods from t = 1 s with
+    measured states 1 mm / 0.2 deg off the reference; returns the tap and ns per MPC.step."""
+    import time
+
+    from wdpss_opt.codegen.mpc_qp import tap_mpc
+    from wdpss_opt.control.mpc import MPC
+    from wdpss_opt.control.tracking import load_tracking
+
+    setup = load_tracking(ROOT / "problems" / "track_paper.toml")
+    opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}
+    mpc = MPC(horizon=10, **opts)
+    dt = 1.0 / setup.rate
+    tap = tap_mpc(mpc, setup.plant, setup.reference, dt, setup.loads()[1])
+    rng = np.random.default_rng(10)
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = 1.0 + k * dt
+        X, Xd, _, _ = setup.reference.sample(t)
+        noise = np.r_[rng.normal(0, 1e-3, 3), np.radians(rng.normal(0, 0.2, 3))]
+        mpc.step(t, X + noise, Xd + np.r_[rng.normal(0, 1e-2, 3), rng.normal(0, 0.02, 3)])
+    return tap, (time.perf_counter() - t0) / n * 1e9
+
+
+def _stats(values: list[float]) -> dict:
+    return {
+        "median": float(np.median(values)),
+        "min": float(min(values)),
+        "max": float(max(values)),
+        "repeats": len(values),
+    }
+
+
+def _python_mpc_passes(tap, repeats: int) -> tuple[list[float], list[float], float]:
+    """Python OSQP on the tapped sequence (same updates, warm starts, settings), per pass:
+    ns per period spent in update + warm_start and in solve; total iterations of the last."""
+    import time
+
+    import osqp
+
+    qp = tap.setup
+    solver = osqp.OSQP()
+    solver.setup(qp.P, qp.q, qp.A, qp.l, qp.u, **tap.settings)
+    upd, sol, iters = [], [], 0.0
+    for _ in range(repeats):
+        tu = ts = 0
+        iters = 0.0
+        for s in tap.solves:
+            kw = {"q": s.qp.q, "l": s.qp.l, "u": s.qp.u}
+            if s.update_P:
+                kw["Px"] = s.qp.P.data
+            if s.update_A:
+                kw["Ax"] = s.qp.A.data
+            t0 = time.perf_counter_ns()
+            solver.update(**kw)
+            if s.warm_x is not None:
+                solver.warm_start(x=s.warm_x, y=s.warm_y)
+            t1 = time.perf_counter_ns()
+            r = solver.solve(raise_error=False)
+            t2 = time.perf_counter_ns()
+            tu, ts, iters = tu + t1 - t0, ts + t2 - t1, iters + r.info.iter
+        upd.append(tu / len(tap.solves))
+        sol.append(ts / len(tap.solves))
+    return upd, sol, iters
+
+
+def _mpc_rows(quick: bool) -> tuple[dict, dict]:
+    """C (generated, -O2) and Python OSQP on the same MPC QP sequence, ns per period."""
+    from wdpss_opt.codegen.mpc_qp import driver_records, time_mpc_qp, write_mpc_qp
+
+    n, repeats = (50, 3) if quick else (500, 5)
+    tap, step_ns = _mpc_sequence(n)
+    with tempfile.TemporaryDirectory() as tmp:
+        res = write_mpc_qp(tap, Path(tmp) / "mpc_qp")
+        build(res.folder, cflags="-O2")
+        passes = time_mpc_qp(res.driver, driver_records(tap.solves), repeats)
+    c_all = [(p["update_ns"] + p["solve_ns"]) / p["records"] for p in passes]
+    c_sol = [p["solve_ns"] / p["records"] for p in passes]
+    py_upd, py_sol, py_iters = _python_mpc_passes(tap, repeats)
+    rows = {
+        _C_MPC: _stats(c_all),
+        _C_MPC_SOLVE: _stats(c_sol),
+        _PY_MPC: _stats([a + b for a, b in zip(py_upd, py_sol, strict=True)]),
+        _PY_MPC_SOLVE: _stats(py_sol),
+    }
+    extra = {
+        "periods": n,
+        "variables": res.n,
+        "constraints": res.m,
+        "matrix_updates": int(sum(s.update_A for s in tap.solves)),
+        "iterations_per_period_C": passes[-1]["iterations"] / n,
+        "iterations_per_period_Python": py_iters / n,
+        "python_mpc_step_ns": step_ns,
+    }
+    return rows, extra
+
+
 _PY_LS = "Python lengths + A, FastFunction"
 _PY_FD = "Python forward dynamics, FastFunction"
 _PY_TENSION = "Python tension, polygon per pose"
@@ -216,6 +320,8 @@ _PY_PD = "Python PD step (PaperPD way)"
 
 def _baseline_of(label: str) -> str:
     """The Python row of the same operation, per pose (see the module docstring)."""
+    if _MPC in label:
+        return _PY_MPC_SOLVE if "solve only" in label else _PY_MPC
     if "lengths + A" in label:
         return _PY_LS
     if "lengths" in label:
@@ -238,6 +344,8 @@ def run(quick: bool = False) -> dict:
             med, lo, hi = values[key + "_ns"]
             rows[label] = {"median": med, "min": lo, "max": hi, "repeats": 3}
     rows.update(_python_rows(robot, data, 2 if quick else 5))
+    mpc_rows, mpc_extra = _mpc_rows(quick)
+    rows.update(mpc_rows)
     baseline = _PY_PD
     baseline_of_row = {label: _baseline_of(label) for label in rows}
     for label, r in rows.items():
@@ -286,6 +394,7 @@ def run(quick: bool = False) -> dict:
                 "PD step": rows[baseline]["median"] / rows["C PD step (law + exact v)"]["median"],
             },
             "cflags": " ".join(CFLAGS),
+            "mpc_qp": mpc_extra,
         },
         "skipped": skipped,
     }
@@ -308,6 +417,7 @@ def main(argv: list[str]) -> None:
         "speed-up of C over Python:",
         {k: round(v, 1) for k, v in res["extra"]["speedup_vs_python"].items()},
     )
+    print("MPC QP (C and Python OSQP, same sequence):", res["extra"]["mpc_qp"])
     for case in res["skipped"]:
         print("skipped:", case)
 
