@@ -296,3 +296,20 @@ def test_bad_requests_give_clear_errors(tmp_path, robot):
 
     with pytest.raises(CodegenError, match="0 of the 0 OSQP instances"):
         tap_mpc(NoQP(horizon=1), robot, SetPoint(robot.home, 0.1), 1e-3)
+
+
+def test_doc_example_runs(monkeypatch):
+    import contextlib
+    import io
+    import re
+
+    from conftest import ROOT
+
+    monkeypatch.chdir(ROOT)
+    text = (ROOT / "docs" / "codegen.md").read_text()
+    section = text[text.index("## The MPC's QP in C") :]
+    code = re.findall(r"```python\n(.*?)```", section, flags=re.S)[0]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "docs/codegen.md", "exec"), {})
+    assert out.getvalue().split() == ["True", "True"]
