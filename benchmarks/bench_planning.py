@@ -121,6 +121,19 @@ def run(quick: bool = False) -> dict:
             cases["fatrop, 30 intervals"] = _case(s6, 30, solver="fatrop")
         except WdpssError as exc:
             failures["fatrop, 30 intervals"] = str(exc)
+    grid = (20, 40) if quick else (40, 80, 160)  # below 40 the 0.05 deg band is hard to meet
+    scale_cases = [_case(sc, k) for k in grid]
+    scaling = {
+        "solve time vs intervals": {
+            "x": list(grid),
+            "y": {
+                "cold": [c["cold"] for c in scale_cases],
+                "warm": [c["warm"] for c in scale_cases],
+            },
+            "xlabel": "collocation intervals (degree 3)",
+            "ylabel": "IPOPT solve time (s)",
+        }
+    }
     base = cases["MX map, CasADi AD"]["cold"]
     rows = {}
     for name, c in cases.items():
@@ -180,7 +193,9 @@ def run(quick: bool = False) -> dict:
         "rows": rows,
         "baseline": "MX map, CasADi AD: cold solve",
         "aims": aims,
+        "scaling": scaling,
         "extra": extra,
+        "skipped": [f"{name}: {why}" for name, why in failures.items()],
     }
 
 
