@@ -140,7 +140,7 @@ def markdown(results: dict, folder: Path) -> Path:
             ax.set_ylabel(sc.get("ylabel", "y"))
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=8)
-            ax.set_title(f"{res['title']}: {sname}", fontsize=9)
+            ax.set_title(f"{name}: {sname}", fontsize=9)
             fig.tight_layout()
             png = f"{name}_{sname}.png".replace(" ", "_")
             fig.savefig(folder / png, dpi=110)
