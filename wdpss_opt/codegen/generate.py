@@ -125,7 +125,7 @@ def generate(
     for name in STATIC_FILES:
         texts[name] = _template(name)
     texts["README.md"] = render_readme(robot, funcs, pd)
-    out = _write_all(Path(folder), texts)
+    out = write_files(Path(folder), texts)
     mpc = None
     if mpc_horizon is not None:
         from .mpc_qp import generate_mpc_qp
@@ -139,13 +139,15 @@ def _template(name: str) -> str:
     return resources.files("wdpss_opt").joinpath("data", "codegen", name).read_text()
 
 
-def _write_all(folder: Path, texts: dict[str, str]) -> Path:
+def write_files(folder: Path, texts: dict[str, str]) -> Path:
     if folder.exists() and not folder.is_dir():
         raise CodegenError(f"{folder}: output folder is an existing file, not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        for name in sorted(texts):
-            with open(folder / name, "w", encoding="utf-8", newline="\n") as fh:
+        for name in sorted(texts):  # names may hold sub-folders ("mpc_qp/src/x.c")
+            path = folder / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with open(path, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(texts[name])
     except OSError as exc:
         raise CodegenError(

@@ -44,7 +44,7 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ..geometry import Geometry
 from ..model import Robot
-from .generate import CodegenError, as_robot, geometry_digest
+from .generate import CodegenError, as_robot, geometry_digest, write_files
 
 __all__ = [
     "DriverResult",
@@ -323,7 +323,7 @@ def write_mpc_qp(
     texts["mpc_qp_driver.c"] = _template("mpc_qp_driver.c")
     texts["Makefile"] = _render_makefile(sorted(texts))
     texts["README.md"] = _render_readme(tap)
-    out = _write_tree(Path(folder), texts)
+    out = write_files(Path(folder), texts)
     return MpcQpResult(out, tuple(sorted(texts)), qp.n, qp.m, qp.P.nnz, qp.A.nnz, tap.horizon, opts)
 
 
@@ -483,22 +483,6 @@ def _render_readme(tap: QPTap) -> str:
             "",
         ]
     )
-
-
-def _write_tree(folder: Path, texts: dict[str, str]) -> Path:
-    if folder.exists() and not folder.is_dir():
-        raise CodegenError(f"{folder}: output folder is an existing file, not a folder")
-    try:
-        for name in sorted(texts):
-            path = folder / name
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with open(path, "w", encoding="utf-8", newline="\n") as fh:
-                fh.write(texts[name])
-    except OSError as exc:
-        raise CodegenError(
-            f"{folder}: cannot write the generated files ({exc.strerror or exc})"
-        ) from None
-    return folder
 
 
 # ------------------------------------------------------------------------------ running
