@@ -188,7 +188,7 @@ def test_highest_oscillation_frequency_falls_with_amplitude():
     )
     res = max_frequency(sc, [5.0, 10.0], rel_tol=0.04, probe_iter=100)
     (a1, f1), (a2, f2) = res
-    assert f1 is not None and f2 is not None
+    assert isinstance(f1, float) and isinstance(f2, float)  # both amplitudes bracketed
     assert f2 >= 1.0  # the 1 Hz scenario is feasible, so the limit is above it
     assert f1 > f2  # a larger amplitude at the same frequency needs more of the wires
     # it is a maximum: feasible at f_max, infeasible 5 % above (bracketed to 4 %)

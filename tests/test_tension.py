@@ -467,7 +467,7 @@ def test_kkt_certificate_accepts_optima_and_rejects_non_optima(robot):
         assert kind == "solved"
         K = kkt_system(spec, A[k], b[k])
         out = certify(spec, *K, x, y)
-        assert out is not None
+        assert out, f"pose {k}: the certificate rejected an optimum"
         t, res, mg = out
         assert np.abs(t - ref.tensions[k]).max() <= 1e-8 * spec.span.max()
         assert abs(res - np.abs(A[k] @ t - b[k]).max()) <= 1e-12  # same, other rounding
