@@ -123,7 +123,7 @@ def generate(
     texts["wdpss.h"] = render_header(robot, funcs, pd, sizes)
     texts["wdpss.c"] = render_wrappers(robot, funcs, pd)
     for name in STATIC_FILES:
-        texts[name] = _template(name)
+        texts[name] = template(name)
     texts["README.md"] = render_readme(robot, funcs, pd)
     out = write_files(Path(folder), texts)
     mpc = None
@@ -135,7 +135,8 @@ def generate(
 
 
 # --------------------------------------------------------------------------- writing files
-def _template(name: str) -> str:
+def template(name: str) -> str:
+    """The text of a shipped C template (``wdpss_opt/data/codegen/<name>``)."""
     return resources.files("wdpss_opt").joinpath("data", "codegen", name).read_text()
 
 
@@ -262,7 +263,7 @@ def render_header(
         from .pd import pd_header
 
         pd_api = pd_header(pd, sizes[pd.c_name])
-    text = _template("wdpss.h.in")
+    text = template("wdpss.h.in")
     repl = {
         "@@GEOMETRY_NAME@@": _comment_safe(g.name),
         "@@GEOMETRY_NAME_C@@": _c_string(g.name),

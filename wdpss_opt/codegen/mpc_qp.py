@@ -33,7 +33,6 @@ import tempfile
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +43,7 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ..geometry import Geometry
 from ..model import Robot
-from .generate import CodegenError, as_robot, geometry_digest, write_files
+from .generate import CodegenError, as_robot, geometry_digest, template, write_files
 
 __all__ = [
     "DriverResult",
@@ -320,7 +319,7 @@ def write_mpc_qp(
     osqp_texts = _osqp_sources(qp, opts)
     texts = {"osqp/" + name: text for name, text in osqp_texts.items()}
     texts["mpc_qp.h"] = _render_header(tap, opts)
-    texts["mpc_qp_driver.c"] = _template("mpc_qp_driver.c")
+    texts["mpc_qp_driver.c"] = template("mpc_qp_driver.c")
     texts["Makefile"] = _render_makefile(sorted(texts))
     texts["README.md"] = _render_readme(tap)
     out = write_files(Path(folder), texts)
@@ -407,10 +406,6 @@ def _osqp_sources(qp: QPData, settings: dict[str, Any]) -> dict[str, str]:
 
 
 # ------------------------------------------------------------------------------ C text
-def _template(name: str) -> str:
-    return resources.files("wdpss_opt").joinpath("data", "codegen", name).read_text()
-
-
 def _settings_text(settings: dict[str, Any]) -> str:
     keys = sorted(k for k in settings if k != "verbose")
     return ", ".join(f"{k} {settings[k]!r}" for k in keys) or "OSQP defaults"
@@ -442,7 +437,7 @@ def _render_header(tap: QPTap, settings: dict[str, Any]) -> str:
         "@@OSQP_VERSION@@": str(getattr(osqp, "__version__", "1.x")),
         "@@SETTINGS@@": "\n * ".join(settings_lines),
     }
-    text = _template("mpc_qp.h.in")
+    text = template("mpc_qp.h.in")
     for key, value in repl.items():
         text = text.replace(key, value)
     return text
@@ -457,7 +452,7 @@ def _render_makefile(names: list[str]) -> str:
         return " \\\n\t".join(items)
 
     return (
-        _template("mpc_qp.Makefile.in")
+        template("mpc_qp.Makefile.in")
         .replace("@@OSQP_OBJS@@", listing(objs))
         .replace("@@OSQP_HEADERS@@", listing(heads))
     )
