@@ -76,16 +76,16 @@ def _gain_text(K: np.ndarray) -> str:
 
 def pd_header(pd: CFunction, sizes: dict[str, int]) -> str:
     """Header text of the PD step (CasADi part and full step)."""
-    from .generate import _prototype, _template, function_doc
+    from .generate import _prototype, function_doc, template
 
     law = function_doc(pd, "wdpss_pd_law", sizes) + "\n" + _prototype("wdpss_pd_law", pd)
-    text = _template("pd_step.h.in").replace("@@PD_LAW_DOC@@", law)
+    text = template("pd_step.h.in").replace("@@PD_LAW_DOC@@", law)
     return text.replace("@@N@@", str(pd.outputs[0].rows))
 
 
 def pd_source(pd: CFunction) -> str:
     """C source of the PD wrappers (CasADi part and the full step)."""
-    from .generate import _template, wrapper_source
+    from .generate import template, wrapper_source
 
     n = pd.outputs[0].rows
-    return wrapper_source(pd, "wdpss_pd_law") + _template("pd_step.c.in").replace("@@N@@", str(n))
+    return wrapper_source(pd, "wdpss_pd_law") + template("pd_step.c.in").replace("@@N@@", str(n))
