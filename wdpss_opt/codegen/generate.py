@@ -27,7 +27,7 @@ from .functions import CFunction, Port, model_functions
 
 TENSION_TOL = "1e-11"
 RANK_TOL = "1e-10"
-STATIC_FILES = ("wdpss_tension.c", "example.c", "wdpss_eval.c", "Makefile")
+STATIC_FILES = ("wdpss_tension.c", "example.c", "wdpss_eval.c", "malloc_count.h", "Makefile")
 
 
 class CodegenError(WdpssError):
@@ -427,6 +427,7 @@ def render_readme(robot: Robot, funcs: tuple[CFunction, ...], pd: CFunction | No
             "- `example.c`: reads lines of 12 numbers (pose, extra wrench), prints length and "
             "tension per wire.",
             "- `wdpss_eval.c`: batch evaluator used to check a build against Python.",
+            "- `malloc_count.h`: allocation counter for the test build of the evaluators.",
             "",
             "Build with `make` (any C99 compiler; only libm). No function allocates memory.",
             "",

@@ -320,6 +320,7 @@ def write_mpc_qp(
     texts = {"osqp/" + name: text for name, text in osqp_texts.items()}
     texts["mpc_qp.h"] = _render_header(tap, opts)
     texts["mpc_qp_driver.c"] = template("mpc_qp_driver.c")
+    texts["malloc_count.h"] = template("malloc_count.h")
     texts["Makefile"] = _render_makefile(sorted(texts))
     texts["README.md"] = _render_readme(tap)
     out = write_files(Path(folder), texts)

@@ -45,36 +45,7 @@ static double out[MPC_QP_RECORD_OUT];
 static OSQPFloat qv[N], lv[M], uv[M], px[MPC_QP_NNZ_P], ax[MPC_QP_NNZ_A], x0[N], y0[M];
 
 #ifdef MPC_QP_COUNT_MALLOC
-static long n_alloc = 0;
-static int counting = 0;
-void *__real_malloc(size_t size);
-void *__real_calloc(size_t count, size_t size);
-void *__real_realloc(void *ptr, size_t size);
-void __real_free(void *ptr);
-void *__wrap_malloc(size_t size);
-void *__wrap_calloc(size_t count, size_t size);
-void *__wrap_realloc(void *ptr, size_t size);
-void __wrap_free(void *ptr);
-void *__wrap_malloc(size_t size)
-{
-    n_alloc += counting;
-    return __real_malloc(size);
-}
-void *__wrap_calloc(size_t count, size_t size)
-{
-    n_alloc += counting;
-    return __real_calloc(count, size);
-}
-void *__wrap_realloc(void *ptr, size_t size)
-{
-    n_alloc += counting;
-    return __real_realloc(ptr, size);
-}
-void __wrap_free(void *ptr)
-{
-    n_alloc += counting && ptr != NULL;
-    __real_free(ptr);
-}
+#include "malloc_count.h"
 static void *volatile kept;
 #endif
 

@@ -31,36 +31,7 @@
 #define MAXIO (16 * NW * NW + 64)
 
 #ifdef WDPSS_COUNT_MALLOC
-static long n_alloc = 0;
-static int counting = 0;
-void *__real_malloc(size_t size);
-void *__real_calloc(size_t count, size_t size);
-void *__real_realloc(void *ptr, size_t size);
-void __real_free(void *ptr);
-void *__wrap_malloc(size_t size);
-void *__wrap_calloc(size_t count, size_t size);
-void *__wrap_realloc(void *ptr, size_t size);
-void __wrap_free(void *ptr);
-void *__wrap_malloc(size_t size)
-{
-    n_alloc += counting;
-    return __real_malloc(size);
-}
-void *__wrap_calloc(size_t count, size_t size)
-{
-    n_alloc += counting;
-    return __real_calloc(count, size);
-}
-void *__wrap_realloc(void *ptr, size_t size)
-{
-    n_alloc += counting;
-    return __real_realloc(ptr, size);
-}
-void __wrap_free(void *ptr)
-{
-    n_alloc += counting;
-    __real_free(ptr);
-}
+#include "malloc_count.h"
 #endif
 
 static void *volatile kept = NULL;
