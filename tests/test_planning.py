@@ -40,6 +40,11 @@ def rk4_intervals(robot, p: Plan, sub: int = 10, w_ext=None):
         w = None if w_ext is None else w_ext(X)
         return Xd, robot.forward_dynamics(X, Xd, p.tau, w)
 
+    return _rk4(f, X, Xd, h, sub)
+
+
+def _rk4(f, X, Xd, h, sub: int):
+    """``sub`` classic RK4 steps of length h of (X, Xd)' = f(X, Xd) (independent of the toolkit)."""
     for _ in range(sub):
         k1 = f(X, Xd)
         k2 = f(X + h / 2 * k1[0], Xd + h / 2 * k1[1])
@@ -62,13 +67,7 @@ def rk4_open_loop(robot, p: Plan, sub: int = 10, stop_deg: float = 5.0) -> np.nd
         def f(X, Xd, tau=tau):
             return Xd, robot.forward_dynamics(X, Xd, tau)
 
-        for _ in range(sub):
-            k1 = f(X, Xd)
-            k2 = f(X + h / 2 * k1[0], Xd + h / 2 * k1[1])
-            k3 = f(X + h / 2 * k2[0], Xd + h / 2 * k2[1])
-            k4 = f(X + h * k3[0], Xd + h * k3[1])
-            X = X + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            Xd = Xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        X, Xd = _rk4(f, X, Xd, h, sub)
         errs.append(float(np.degrees(np.abs(X[3:] - p.X[k + 1, 3:]).max())))
         if errs[-1] > stop_deg:
             break
