@@ -441,3 +441,17 @@ def test_bad_file_names_file_field_reason(tmp_path, old, new, field, reason):
 def test_missing_file(tmp_path):
     with pytest.raises(AeroDataError, match="cannot be read"):
         AeroModel.from_file(tmp_path / "nope.toml")
+
+
+def test_batched_wrench_reuses_one_map_and_matches_single_poses():
+    m = AeroModel.from_file()
+    rng = np.random.default_rng(3)
+    X = np.zeros((5, 6))
+    X[:, 2] = 1.0
+    X[:, 3:] = np.deg2rad(rng.uniform(-60, 60, (5, 3)))
+    w1 = m.wrench(X, 28.8)
+    w2 = m.wrench(X + 0.0, 28.8)
+    np.testing.assert_array_equal(w1, w2)
+    assert list(m._maps) == [5]  # built once for this batch size
+    for k in range(5):
+        np.testing.assert_allclose(w1[k], m.wrench(X[k], 28.8), rtol=1e-13, atol=1e-12)

@@ -218,6 +218,16 @@ class AeroModel:
         callable with SX, MX or numbers, differentiable twice, and ``.map(N)``-able."""
         return self._wrench_function
 
+    @cached_property
+    def _maps(self) -> dict[int, ca.Function]:
+        return {}
+
+    def _mapped(self, n: int) -> ca.Function:
+        """``casadi_function().map(n)``, built once per n (batches reuse it)."""
+        if n not in self._maps:
+            self._maps[n] = self._wrench_function.map(n)
+        return self._maps[n]
+
     def wrench(self, X: Any, V: Any) -> np.ndarray:
         """Aerodynamic wrench for one pose (6,) -> (6,) or many (N, 6) -> (N, 6).
 
@@ -235,7 +245,7 @@ class AeroModel:
         if n == 0:
             return np.zeros((0, 6))
         Va = np.broadcast_to(Va.reshape(-1), (n,))
-        f = self._wrench_function if n == 1 else self._wrench_function.map(n)
+        f = self._wrench_function if n == 1 else self._mapped(n)
         w = np.array(f(Xa.T, Va.reshape(1, n))).T
         return w[0] if single else w
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..model import Robot
 from ..scenario import AXES, Scenario
-from .nlp import NLP, aero_function
+from .nlp import NLP, aero_model
 from .problem import Layout, guess_angle
 
 
@@ -22,8 +22,7 @@ def aero_wrench(X: np.ndarray, V: float, aero_data=None) -> np.ndarray:
     """Aero wrench (N, 6) at poses X (N, 6) for wind speed V (m/s); zeros when V = 0."""
     if V <= 0:
         return np.zeros_like(X)
-    f = aero_function(None if aero_data is None else str(aero_data)).map(X.shape[0])
-    return np.asarray(f(X.T, V).full()).T
+    return aero_model(None if aero_data is None else str(aero_data)).wrench(X, V)
 
 
 def tensions_for(robot: Robot, X, w_wires, t_ref, t_min, t_max) -> np.ndarray:

@@ -57,14 +57,19 @@ def point_function(robot: Robot, wind: bool, aero_data: str | None = None) -> ca
 _AERO: dict = {}
 
 
-def aero_function(path: str | None = None) -> ca.Function:
-    """The aero model's ``aero_wrench(X, V)`` (shipped data unless ``path``), built once."""
+def aero_model(path: str | None = None):
+    """The aero model (shipped data unless ``path``), loaded once per process."""
     from ..aero import AeroModel  # layer 3; imported only when the wind is on
 
     key = None if path is None else str(path)
     if key not in _AERO:
-        _AERO[key] = AeroModel.from_file(path).casadi_function()
+        _AERO[key] = AeroModel.from_file(path)
     return _AERO[key]
+
+
+def aero_function(path: str | None = None) -> ca.Function:
+    """The aero model's ``aero_wrench(X, V)`` casadi.Function (built once per model)."""
+    return aero_model(path).casadi_function()
 
 
 class Vars:
