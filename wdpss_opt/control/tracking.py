@@ -109,6 +109,9 @@ class TrackingSetup:
         me = self.model_error
         if not any(me.get(k, 0.0) for k in ("attach_mm", "base_mm", "mass_rel", "inertia_rel")):
             return self.plant
+        cached = self.__dict__.get("_controller_model")
+        if cached is not None:  # built once per setup: every run of it shares the model
+            return cached
         g = perturbed_geometry(
             self.plant.geometry,
             attach_error=me.get("attach_mm", 0.0) * 1e-3,
@@ -117,7 +120,9 @@ class TrackingSetup:
             inertia_error=me.get("inertia_rel", 0.0),
             rng=int(me.get("seed", 1)),
         )
-        return Robot(g)
+        model = Robot(g)
+        object.__setattr__(self, "_controller_model", model)  # frozen dataclass: cache only
+        return model
 
     def loads(self) -> tuple[Any, Any]:
         """(plant load, controller load): aerodynamic wrenches ``load(t, X)`` or None."""
