@@ -156,7 +156,7 @@ def _run_harness(robot: Robot, data: np.ndarray, seconds: float) -> tuple[dict, 
 
 def _python_rows(robot: Robot, data: np.ndarray, repeats: int) -> dict:
     from wdpss_opt.control import min_norm_nullspace, paper_pd_function
-    from wdpss_opt.sim import FastFunction
+    from wdpss_opt.evaluators import FastFunction
     from wdpss_opt.tension import TensionSolver, distribute_many
 
     n = len(data)
@@ -222,7 +222,7 @@ def _mpc_sequence(n: int):
 
     from wdpss_opt.codegen.mpc_qp import tap_mpc
     from wdpss_opt.control.mpc import MPC
-    from wdpss_opt.control.tracking import load_tracking
+    from wdpss_opt.studies import load_tracking
 
     setup = load_tracking(ROOT / "problems" / "track_paper.toml")
     opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}

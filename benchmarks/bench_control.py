@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import machine, timeit
-from wdpss_opt.control.tracking import load_tracking, make_controller
-from wdpss_opt.control.tracking import run as run_tracking
+from wdpss_opt.control import make_controller
 from wdpss_opt.sim import Plant
+from wdpss_opt.studies import load_tracking
+from wdpss_opt.studies import run as run_tracking
 
 ROOT = Path(__file__).resolve().parents[1]
 SETUP = ROOT / "problems" / "track_paper_robust.toml"

@@ -50,7 +50,7 @@ SOLVED = 1  # OSQP_SOLVED
 
 @pytest.fixture(scope="module")
 def sweep():
-    from wdpss_opt.control.tracking import load_tracking
+    from wdpss_opt.studies import load_tracking
 
     setup = load_tracking(PROBLEMS / "track_paper.toml")
     opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}

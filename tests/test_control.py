@@ -163,14 +163,14 @@ def test_paper_pd_larger_gains_smaller_sweep_error(robot):
 # ---------------------------------------------------------------------------- the issue's aims
 @pytest.fixture(scope="module")
 def paper_setup():
-    from wdpss_opt.control.tracking import load_tracking
+    from wdpss_opt.studies import load_tracking
 
     return load_tracking(PROBLEMS / "track_paper.toml")
 
 
 @pytest.fixture(scope="module")
 def robust_setup():
-    from wdpss_opt.control.tracking import load_tracking
+    from wdpss_opt.studies import load_tracking
 
     return load_tracking(PROBLEMS / "track_paper_robust.toml")
 
@@ -189,7 +189,7 @@ def _check_aim(res, limit_deg):
 @pytest.mark.parametrize("name", ["ctc", "mpc"])
 def test_nominal_aim_on_the_paper_sweep(paper_setup, name):
     """Nominal model: attack-angle error <= 0.05 deg, tensions within limits, no slack."""
-    from wdpss_opt.control.tracking import run
+    from wdpss_opt.studies import run
 
     res = run(paper_setup, name, substeps=2)
     assert _check_aim(res, 0.05) < 0.005  # measured ~2e-4 deg
@@ -198,7 +198,7 @@ def test_nominal_aim_on_the_paper_sweep(paper_setup, name):
 @pytest.mark.parametrize("name", ["ctc", "mpc"])
 def test_robust_aim_on_the_paper_sweep(robust_setup, name):
     """1 mm attachment errors (controller model) and 0.05 deg pose noise: <= 0.5 deg."""
-    from wdpss_opt.control.tracking import run
+    from wdpss_opt.studies import run
 
     assert robust_setup.controller_model() is not robust_setup.plant
     assert robust_setup.sensor.attitude_noise == pytest.approx(math.radians(0.05))
@@ -285,7 +285,7 @@ def test_mpc_keeps_tensions_within_hard_limits_where_lqr_would_not(robot):
 # ---------------------------------------------------------------------------- table, files, CLI
 def test_table1_of_the_reference_itself_is_exact(robot):
     """A 'plant' that is the reference: achieved = desired at the 10 points (interpolation)."""
-    from wdpss_opt.control.tracking import paper_table1, table1
+    from wdpss_opt.studies import paper_table1, table1
 
     ref = PitchRamp()
     t = np.arange(0, ref.duration + 1e-3, 1e-3)
@@ -335,8 +335,8 @@ def test_reference_matches_the_planners(robot):
 
 
 def test_tracking_file_errors(tmp_path):
-    from wdpss_opt.control.tracking import load_tracking
     from wdpss_opt.errors import ScenarioError
+    from wdpss_opt.studies import load_tracking
 
     good = (PROBLEMS / "track_paper.toml").read_text()
     cases = {
@@ -389,7 +389,7 @@ def test_cli_track_writes_the_npz(tmp_path):
 def test_monte_carlo_through_an_executor_matches_serial():
     from concurrent.futures import ThreadPoolExecutor
 
-    from wdpss_opt.control.tracking import monte_carlo
+    from wdpss_opt.studies import monte_carlo
 
     kw = dict(attach_mm=1.0, attitude_noise_deg=0.05, duration=0.3, progress=False)
     serial = monte_carlo(PROBLEMS / "track_paper.toml", "ctc", 2, **kw)

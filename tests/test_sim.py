@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 
 from wdpss_opt import sim
-from wdpss_opt.aero import AeroModel
 from wdpss_opt.errors import InputError
-from wdpss_opt.geometry import Geometry
+from wdpss_opt.geometry import Geometry, perturbed_geometry
 from wdpss_opt.model import Robot
-from wdpss_opt.rotations import rot_zyx_np
+from wdpss_opt.rotations import rot_zyx_np, so3_log_np
 from wdpss_opt.tension import distribute
 
 
@@ -39,7 +38,7 @@ def free_robot(robot):
 # ---------------------------------------------------------------------------- plant dynamics
 def test_twist_dynamics_match_the_core_model(robot):
     """All wires taut: the simulator's own derivation equals model.forward_dynamics_twist."""
-    tm = sim.twist_model(robot)
+    tm = robot.twist
     f = robot.functions["forward_dynamics_twist"]
     rng = np.random.default_rng(0)
     for _ in range(50):
@@ -53,7 +52,7 @@ def test_twist_dynamics_match_the_core_model(robot):
 
 def test_slack_wire_equals_the_rig_without_it(robot):
     """Mask s_i = 0: the dynamics of the 7-wire rig with wire i removed (built independently)."""
-    tm = sim.twist_model(robot)
+    tm = robot.twist
     g = robot.geometry
     rng = np.random.default_rng(1)
     for i in (0, 4, 7):
@@ -203,7 +202,7 @@ def test_simulation_reports_slack_in_results(robot):
 # ---------------------------------------------------------------------------- sensor
 def test_sensor_noise_statistics_and_delay(robot):
     sm = sim.SensorModel(position_noise=1e-3, attitude_noise=math.radians(0.05), delay=3, seed=7)
-    sens = sim._Sensor(sm)
+    sens = sim.Sensor(sm)
     R = rot_zyx_np(np.r_[0.1, 0.4, -0.2])
     rot_err, pos_err, outs = [], [], []
     for k in range(4000):
@@ -212,62 +211,24 @@ def test_sensor_noise_statistics_and_delay(robot):
         outs.append(X)
         if k >= 3:
             pos_err.append(X[:3] - np.r_[0.0, 0.0, 1.0 + 1e-3 * (k - 3)])
-            rot_err.append(sim.so3_log(rot_zyx_np(X[3:]) @ R.T))
+            rot_err.append(so3_log_np(rot_zyx_np(X[3:]) @ R.T))
     pos_err, rot_err = np.array(pos_err), np.array(rot_err)
     np.testing.assert_allclose(pos_err.std(axis=0), 1e-3, rtol=0.06)
     np.testing.assert_allclose(rot_err.std(axis=0), math.radians(0.05), rtol=0.06)
     assert np.abs(pos_err.mean(axis=0)).max() < 1e-4  # delayed by exactly 3 samples
 
 
-def test_euler_rates_invert_the_rate_map(robot):
-    rng = np.random.default_rng(5)
-    for _ in range(20):
-        att = rng.uniform(-1.2, 1.2, 3)
-        attd = rng.normal(size=3)
-        E = robot.euler_rate_map(np.r_[0, 0, 0, att])
-        np.testing.assert_allclose(sim.euler_rates(att, E @ attd), attd, atol=1e-10)
-    with pytest.raises(InputError, match="90"):
-        sim.euler_rates(np.r_[0.0, math.pi / 2, 0.0], np.ones(3))
-
-
-# ---------------------------------------------------------------------------- SO(3), angles
-def test_so3_log_exp_roundtrip():
-    rng = np.random.default_rng(6)
-    for th in (1e-9, 1e-5, 0.3, 2.0, math.pi - 1e-3, math.pi - 1e-6):
-        axis = rng.normal(size=3)
-        w = th * axis / np.linalg.norm(axis)
-        np.testing.assert_allclose(sim.so3_log(sim.so3_exp(w)), w, atol=1e-7 * max(1, th))
-
-
-def test_attack_angle_is_the_aero_models_alpha(robot):
-    aero = AeroModel.from_file()
-    rng = np.random.default_rng(8)
-    X = np.column_stack(
-        [
-            np.zeros((200, 3)),
-            rng.uniform(-0.3, 0.3, 200),
-            rng.uniform(-1.5, 1.5, 200),
-            rng.uniform(-0.3, 0.3, 200),
-        ]
-    )
-    alpha, _ = aero.angles(X)
-    np.testing.assert_allclose(sim.attack_angle(rot_zyx_np(X[:, 3:])), alpha, atol=1e-12)
-    pure = np.zeros((5, 3))
-    pure[:, 1] = [-1.5, -0.5, 0.0, 0.7, math.pi / 2]
-    np.testing.assert_allclose(sim.attack_angle(rot_zyx_np(pure)), pure[:, 1], atol=1e-12)
-
-
 # ---------------------------------------------------------------------------- model errors, input
 def test_perturbed_geometry(robot):
     g = robot.geometry
-    p = sim.perturbed_geometry(g, attach_error=1e-3, mass_error=0.1, inertia_error=-0.2, rng=4)
+    p = perturbed_geometry(g, attach_error=1e-3, mass_error=0.1, inertia_error=-0.2, rng=4)
     np.testing.assert_allclose(np.linalg.norm(p.attach - g.attach, axis=1), 1e-3, rtol=1e-12)
     np.testing.assert_array_equal(p.base, g.base)
     assert p.mass == pytest.approx(1.1 * g.mass)
     np.testing.assert_allclose(p.inertia, 0.8 * np.asarray(g.inertia))
     assert isinstance(p, Geometry) and Robot(p).n_wires == 8
     with pytest.raises(InputError, match="attach_error"):
-        sim.perturbed_geometry(g, attach_error=-1.0)
+        perturbed_geometry(g, attach_error=-1.0)
 
 
 def test_bad_inputs(robot):

@@ -51,3 +51,8 @@ class InfeasibleError(WdpssError):
 
 class SolverError(WdpssError):
     """A numerical solver failed for a reason other than proven infeasibility."""
+
+
+class SharedStateError(WdpssError):
+    """An object that belongs to one thread (evaluation buffers, a solver's workspace) was used
+    from another thread; create one per thread."""

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import GeometryError
+from .errors import GeometryError, InputError
 from .fields import Fields, frozen, read_toml
 
 _TOP_KEYS = {
@@ -224,3 +224,43 @@ def _validate(g: Geometry) -> None:
             "actuators.tension_max",
             f"wire {i + 1}: tension_min {g.tension_min[i]} >= tension_max {g.tension_max[i]}",
         )
+
+
+def perturbed_geometry(
+    g: Geometry,
+    attach_error: float = 0.0,
+    base_error: float = 0.0,
+    mass_error: float = 0.0,
+    inertia_error: float = 0.0,
+    rng: np.random.Generator | int | None = 0,
+) -> Geometry:
+    """A copy of g with estimation errors, for a controller model that differs from the plant.
+
+    Every attachment point a_i (and base point B_i) moves by exactly ``attach_error``
+    (``base_error``) metres in an independent uniformly random direction; mass and inertia are
+    scaled by ``1 + mass_error`` and ``1 + inertia_error`` (relative, signed).
+    """
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+
+    def moved(a: np.ndarray, e: float) -> np.ndarray:
+        if e == 0:
+            return np.array(a)
+        d = rng.normal(size=a.shape)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return a + e * d
+
+    for name, v in [("attach_error", attach_error), ("base_error", base_error)]:
+        if not (v >= 0 and math.isfinite(v)):
+            raise InputError(f"perturbed_geometry: {name} must be >= 0 m, got {v}")
+    for name, v in [("mass_error", mass_error), ("inertia_error", inertia_error)]:
+        if not (v > -1 and math.isfinite(v)):
+            raise InputError(f"perturbed_geometry: {name} must be > -1, got {v}")
+    return dataclasses.replace(
+        g,
+        attach=moved(g.attach, attach_error),
+        base=moved(g.base, base_error),
+        mass=g.mass * (1.0 + mass_error),
+        inertia=np.asarray(g.inertia) * (1.0 + inertia_error),
+        source=f"{g.source} (perturbed)",
+        allow_repeated_wires=True,
+    )

@@ -13,17 +13,18 @@ import argparse
 import sys
 from pathlib import Path
 
-_CHOICES = ("paper-pd", "pd-qp", "ctc", "mpc", "feed-forward", "all")
-
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..control.registry import CONTROLLERS
+
     p = sub.add_parser("track", help="closed-loop tracking of a sweep (PD, PD+QP, CTC, MPC)")
     p.add_argument("scenario", help="tracking or sweep TOML file, e.g. problems/track_paper.toml")
     p.add_argument(
         "--controller",
         default="mpc",
-        choices=_CHOICES,
-        help="controller (default mpc; 'all' compares them in Table 1's format)",
+        choices=[*CONTROLLERS, "all"],
+        help="controller (default mpc; 'all' compares them in Table 1's format): "
+        + "; ".join(f"{k}: {e.description}" for k, e in CONTROLLERS.items()),
     )
     p.add_argument("--plot", metavar="FILE", help="write a plot (.png) of the run(s)")
     p.add_argument("--out", metavar="FILE", help="write the run's arrays (.npz)")
@@ -42,9 +43,9 @@ def _out_path(out: str, name: str, many: bool) -> Path:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ..control.tracking import load_tracking, summarise, table1
-    from ..control.tracking import run as run_tracking
     from ..errors import InputError
+    from ..studies import load_tracking, summarise, table1
+    from ..studies import run as run_tracking
 
     setup = load_tracking(args.scenario)
     if args.duration is not None and not args.duration > 0:
@@ -93,7 +94,7 @@ def _print_summary(s: dict) -> None:
 
 
 def _plot(results: dict, path: str, title: str) -> None:
-    from ..control.plots import plot_errors, plot_run
+    from ..studies.plots import plot_errors, plot_run
 
     if len(results) == 1:
         plot_run(next(iter(results.values())), path, title)

@@ -1,7 +1,10 @@
-"""Tracking controllers for a WDPSS and the experiments that compare them (``docs/tracking.md``).
+"""Tracking controllers for a WDPSS (``docs/tracking.md``).
 
-One interface (:class:`~wdpss_opt.control.base.Controller`): ``reset(model, reference, dt,
-load=None)`` then ``step(t, X, Xd) -> tau`` once per control period.
+One interface (:class:`wdpss_opt.signals.Controller`, base class
+:class:`~wdpss_opt.control.base.Controller`): ``reset(model, reference, dt, load=None)`` then
+``step(t, X, Xd) -> tau`` once per control period; ``status`` is a
+:class:`~wdpss_opt.signals.ControllerStatus`. Controllers never import the simulator. The
+registry (:mod:`.registry`) is the one table of controller names and options.
 """
 
 from __future__ import annotations
@@ -23,8 +26,11 @@ from .reference import (
     as_reference,
     from_scenario,
 )
+from .registry import CONTROLLERS, make_controller
 
 __all__ = [
+    "CONTROLLERS",
+    "make_controller",
     "Controller",
     "Distributor",
     "gain_matrix",

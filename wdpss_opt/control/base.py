@@ -1,20 +1,20 @@
-"""The controller interface, gains, pose errors and the tension distribution used by controllers.
+"""The controller base class, gains, pose errors and the tension distribution used by controllers.
 
-Every controller follows one protocol::
+Every controller follows one protocol (:class:`wdpss_opt.signals.Controller`)::
 
     ctrl.reset(model, reference, dt, load=None)   # model: the controller's Robot
     tau = ctrl.step(t, X, Xd)                     # measured pose / Euler rates -> actuator forces
-    ctrl.status                                   # "ok" or why the last step was degraded
+    ctrl.status                                   # a ControllerStatus; ctrl.detail says why
 
-``tau`` (N, one per wire) reels the wire in: ``M l_ddot + B l_dot = t - tau`` (DESIGN.md). The
-load is ``load(t, X) -> (6,)``, the external wrench (fixed frame, about the reference point) the
-controller believes acts besides gravity, e.g. the aero model's at the tunnel speed.
+``tau`` (N, one per wire) reels the wire in: ``M l_ddot + B l_dot = t - tau``
+(``docs/model.md``). The load is ``load(t, X) -> (6,)``, the external wrench (fixed frame, about
+the reference point) the controller believes acts besides gravity, e.g. the aero model's at the
+tunnel speed. Controllers see a model and a measurement; they never import the simulator.
 """
 
 from __future__ import annotations
 
 import math
-import weakref
 from typing import Any
 
 import casadi as ca
@@ -22,8 +22,17 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InputError
+from ..evaluators import FastFunction
 from ..model import Robot
-from ..sim import FastFunction, so3_log, twist_model
+from ..rotations import (
+    euler_rate_map_dot_np,
+    euler_rate_map_dot_sym,
+    euler_rate_map_np,
+    rot_zyx_np,
+    so3_log_np,
+    so3_log_sym,
+)
+from ..signals import ControllerStatus
 
 __all__ = ["Controller", "gain_matrix", "pose_error", "twist_reference", "Distributor"]
 
@@ -44,51 +53,18 @@ def gain_matrix(name: str, k: Any) -> np.ndarray:
     return a
 
 
-def wrap_angles(d: np.ndarray) -> np.ndarray:
-    """Angle differences wrapped to (-pi, pi]."""
-    return (np.asarray(d) + np.pi) % (2 * np.pi) - np.pi
-
-
-def euler_rate_map(att: np.ndarray) -> np.ndarray:
-    cp, sp_ = math.cos(att[1]), math.sin(att[1])
-    cy, sy = math.cos(att[2]), math.sin(att[2])
-    return np.array([[cp * cy, -sy, 0.0], [cp * sy, cy, 0.0], [-sp_, 0.0, 1.0]])
-
-
-def euler_rate_map_dot(att: np.ndarray, attd: np.ndarray) -> np.ndarray:
-    """Time derivative of E(att) along the angle rates attd."""
-    cp, sp_ = math.cos(att[1]), math.sin(att[1])
-    cy, sy = math.cos(att[2]), math.sin(att[2])
-    dEp = np.array([[-sp_ * cy, 0, 0], [-sp_ * sy, 0, 0], [-cp, 0, 0]])
-    dEy = np.array([[-cp * sy, -cy, 0], [cp * cy, -sy, 0], [0, 0, 0]])
-    return attd[1] * dEp + attd[2] * dEy
-
-
-def rotation(att: np.ndarray) -> np.ndarray:
-    cr, sr = math.cos(att[0]), math.sin(att[0])
-    cp, sp_ = math.cos(att[1]), math.sin(att[1])
-    cy, sy = math.cos(att[2]), math.sin(att[2])
-    return np.array(
-        [
-            [cp * cy, cy * sp_ * sr - sy * cr, sy * sr + cy * sp_ * cr],
-            [cp * sy, cy * cr + sr * sp_ * sy, sp_ * sy * cr - cy * sr],
-            [-sp_, sr * cp, cp * cr],
-        ]
-    )
-
-
 def twist_reference(X, Xd, Xdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(R, twist (v, omega), twist acceleration (a_O, omega_dot)) of an Euler-angle reference."""
     att, attd, attdd = X[3:], Xd[3:], Xdd[3:]
-    E = euler_rate_map(att)
+    E = euler_rate_map_np(att)
     om = E @ attd
-    omd = E @ attdd + euler_rate_map_dot(att, attd) @ attd
-    return rotation(att), np.r_[Xd[:3], om], np.r_[Xdd[:3], omd]
+    omd = E @ attdd + euler_rate_map_dot_np(att, attd) @ attd
+    return rot_zyx_np(att), np.r_[Xd[:3], om], np.r_[Xdd[:3], omd]
 
 
 def pose_error(X_ref: np.ndarray, X: np.ndarray) -> np.ndarray:
     """(p_ref - p, log(R_ref R^T)): position error and the fixed-frame rotation vector (rad)."""
-    return np.r_[X_ref[:3] - X[:3], so3_log(rotation(X_ref[3:]) @ rotation(X[3:]).T)]
+    return np.r_[X_ref[:3] - X[:3], so3_log_np(rot_zyx_np(X_ref[3:]) @ rot_zyx_np(X[3:]).T)]
 
 
 class Controller:
@@ -97,7 +73,8 @@ class Controller:
     name = "controller"
 
     def __init__(self) -> None:
-        self.status = "ok"
+        self.status = ControllerStatus.OK
+        self.detail = ""
         self.model: Robot | None = None
         self.reference: Any = None
         self.dt = 0.0
@@ -109,8 +86,12 @@ class Controller:
         if not (dt > 0 and math.isfinite(dt)):
             raise InputError(f"{self.name}.reset: dt must be positive, got {dt}")
         self.model, self.reference, self.dt, self.load = model, reference, float(dt), load
-        self.status = "ok"
+        self.set_status(ControllerStatus.OK)
         self._setup()
+
+    def set_status(self, status: ControllerStatus, detail: str = "") -> None:
+        """Record the outcome of the current step (``detail``: why, with numbers)."""
+        self.status, self.detail = status, detail
 
     def _setup(self) -> None:  # pragma: no cover - overridden
         pass
@@ -233,25 +214,12 @@ class Distributor:
 
 
 def inverse_twist(robot: Robot) -> FastFunction:
-    """Fast handle on the twist-form inverse dynamics of :func:`wdpss_opt.sim.twist_model`."""
-    return FastFunction(twist_model(robot).inverse)
-
-
-_LAW_CACHE: weakref.WeakKeyDictionary[Robot, dict[str, ca.Function]] = weakref.WeakKeyDictionary()
-
-
-def _so3_log_sym(R):
-    """Rotation vector of R (|w| < pi), CasADi; exact series near the identity."""
-    c = ca.fmin(ca.fmax(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
-    th = ca.acos(c)
-    small = th < 1e-4
-    factor = ca.if_else(small, 1.0 + th**2 / 6.0, th / (ca.sin(th) + small))
-    vee = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
-    return factor * vee
+    """Fast handle on the twist-form inverse dynamics (:attr:`wdpss_opt.model.Robot.twist`)."""
+    return FastFunction(robot.twist.inverse)
 
 
 def law_functions(robot: Robot) -> dict[str, ca.Function]:
-    """CasADi Functions shared by the SO(3) controllers, built once per robot (cached).
+    """CasADi Functions shared by the SO(3) controllers, built once per robot.
 
     * ``pd_terms(X, Xd, X_ref, Xd_ref, Xdd_ref) -> (e, e_dot, nud_ref, A, w_grav)``: pose error
       ``(p_ref - p, log(R_ref R^T))``, twist error ``nu_ref - nu``, reference twist acceleration,
@@ -262,9 +230,10 @@ def law_functions(robot: Robot) -> dict[str, ca.Function]:
     * ``ref_inverse(X_ref, Xd_ref, Xdd_ref, w_load) -> (w_wires, f_act, A)``: inverse dynamics of
       the reference itself.
     """
-    fns = _LAW_CACHE.get(robot)
-    if fns is not None:
-        return fns
+    return robot.derived("control_laws", lambda: _build_laws(robot))
+
+
+def _build_laws(robot: Robot) -> dict[str, ca.Function]:
     X, Xd, Xr, Xdr, Xddr = (ca.SX.sym(s, 6) for s in ("X", "Xd", "X_ref", "Xd_ref", "Xdd_ref"))
     w_load = ca.SX.sym("w_load", 6)
     Kp, Kv = ca.SX.sym("Kp", 6, 6), ca.SX.sym("Kv", 6, 6)
@@ -273,8 +242,8 @@ def law_functions(robot: Robot) -> dict[str, ca.Function]:
     E, Er = f["euler_rate_map"](X), f["euler_rate_map"](Xr)
     om = ca.mtimes(E, Xd[3:])
     om_r = ca.mtimes(Er, Xdr[3:])
-    omd_r = ca.mtimes(Er, Xddr[3:]) + ca.jtimes(om_r, Xr[3:], Xdr[3:])
-    e = ca.vertcat(Xr[:3] - X[:3], _so3_log_sym(ca.mtimes(Rr, R.T)))
+    omd_r = ca.mtimes(Er, Xddr[3:]) + ca.mtimes(euler_rate_map_dot_sym(Xr[3:], Xdr[3:]), Xdr[3:])
+    e = ca.vertcat(Xr[:3] - X[:3], so3_log_sym(ca.mtimes(Rr, R.T)))
     edot = ca.vertcat(Xdr[:3] - Xd[:3], om_r - om)
     nud_r = ca.vertcat(Xddr[:3], omd_r)
     A = f["structure_matrix"](X)
@@ -287,7 +256,7 @@ def law_functions(robot: Robot) -> dict[str, ca.Function]:
         ["e", "e_dot", "nud_ref", "A", "w_grav"],
     )
     a = nud_r + ca.mtimes(Kv, edot) + ca.mtimes(Kp, e)
-    w_wires, f_act = twist_model(robot).inverse(X[:3], ca.reshape(R, 9, 1), Xd[:3], om, a, w_load)
+    w_wires, f_act = robot.twist.inverse(X[:3], ca.reshape(R, 9, 1), Xd[:3], om, a, w_load)
     ctc_terms = ca.Function(
         "ctc_terms",
         [X, Xd, Xr, Xdr, Xddr, w_load, Kp, Kv],
@@ -295,7 +264,7 @@ def law_functions(robot: Robot) -> dict[str, ca.Function]:
         ["X", "Xd", "X_ref", "Xd_ref", "Xdd_ref", "w_load", "Kp", "Kv"],
         ["w_wires", "f_act", "A"],
     )
-    wr, far = twist_model(robot).inverse(Xr[:3], ca.reshape(Rr, 9, 1), Xdr[:3], om_r, nud_r, w_load)
+    wr, far = robot.twist.inverse(Xr[:3], ca.reshape(Rr, 9, 1), Xdr[:3], om_r, nud_r, w_load)
     Ar = ca.densify(f["structure_matrix"](Xr))
     ref_inverse = ca.Function(
         "ref_inverse",
@@ -304,6 +273,4 @@ def law_functions(robot: Robot) -> dict[str, ca.Function]:
         ["X_ref", "Xd_ref", "Xdd_ref", "w_load"],
         ["w_wires", "f_act", "A"],
     )
-    fns = {"pd_terms": pd_terms, "ctc_terms": ctc_terms, "ref_inverse": ref_inverse}
-    _LAW_CACHE[robot] = fns
-    return fns
+    return {"pd_terms": pd_terms, "ctc_terms": ctc_terms, "ref_inverse": ref_inverse}

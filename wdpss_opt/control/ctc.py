@@ -1,6 +1,6 @@
 """Computed torque (inverse dynamics + PD on SO(3) + OSQP distribution) and pure feed-forward.
 
-Computed torque, in the singularity-free twist form of :class:`wdpss_opt.sim.TwistModel`:
+Computed torque, in the singularity-free twist form of :class:`wdpss_opt.model.TwistModel`:
 
     a_des = nud_ref + K_v (nu_ref - nu) + K_P (p_ref - p, log(R_ref R^T))
     (w_wires, f_act) = inverse(p, R, v, omega, a_des, w_load)       # controller's model
@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from ..sim import FastFunction
+from ..evaluators import FastFunction
+from ..signals import ControllerStatus
 from .base import (
     Controller,
     Distributor,
@@ -78,7 +79,7 @@ class ComputedTorque(Controller):
         Xr, Xdr, Xddr, _ = self.reference.sample(t)
         w_wires, f_act, Af = self._terms(X, Xd, Xr, Xdr, Xddr, self._load(t, X), self.Kp, self.Kv)
         tens, ok, msg = self._dist.solve(X, w_wires, Af.reshape(6, self._n, order="F"))
-        self.status = "ok" if ok else msg
+        self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE, msg)
         return tens - f_act
 
 
@@ -152,5 +153,5 @@ class FeedForward(Controller):
         tau, ok = reference_actuation(
             self.model, self.reference, t + 0.5 * self.dt, self._dist, self._inv, self._A, self.load
         )
-        self.status = "ok" if ok else "tension-infeasible"
+        self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE)
         return tau

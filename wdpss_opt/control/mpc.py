@@ -31,7 +31,6 @@ tension limits at the measured state (a small QP), so the limits hold anyway; ``
 
 from __future__ import annotations
 
-import weakref
 from typing import Any
 
 import casadi as ca
@@ -41,8 +40,10 @@ import scipy.sparse as sp
 from scipy.optimize import lsq_linear
 
 from ..errors import InputError
-from ..sim import FastFunction
-from .base import Controller, wrap_angles
+from ..evaluators import FastFunction
+from ..rotations import wrap_angles_np
+from ..signals import ControllerStatus
+from .base import Controller
 from .ctc import reference_actuation_many
 
 __all__ = ["MPC"]
@@ -50,48 +51,46 @@ __all__ = ["MPC"]
 _NX = 12
 
 
-_LIN_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
 def _functions(robot) -> dict[str, ca.Function]:
-    fns = _LIN_CACHE.get(robot)
-    if fns is None:
-        X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
-        tau, w = ca.SX.sym("tau", robot.n_wires), ca.SX.sym("w", 6)
-        f = robot.functions["forward_dynamics"](X, Xd, tau, w)
-        t = robot.functions["tensions"](X, Xd, tau, w)
-        outs = [
-            ca.jacobian(f, X),
-            ca.jacobian(f, Xd),
-            ca.jacobian(f, tau),
-            ca.jacobian(t, X),
-            ca.jacobian(t, Xd),
-            ca.jacobian(t, tau),
-        ]
-        lin = ca.Function(
-            "mpc_lin",
-            [X, Xd, tau, w],
-            [ca.densify(o) for o in outs],
-            ["X", "Xd", "tau", "w"],
-            ["Fq", "Fqd", "Fu", "Tq", "Tqd", "Tu"],
-        )
-        ev = ca.Function(
-            "mpc_eval",
-            [X, Xd, tau, w],
-            [ca.densify(f), ca.densify(t)],
-            ["X", "Xd", "tau", "w"],
-            ["f", "t"],
-        )
-        tu = ca.Function(
-            "mpc_tu",
-            [X, Xd, tau, w],
-            [ca.densify(ca.jacobian(t, tau))],
-            ["X", "Xd", "tau", "w"],
-            ["Tu"],
-        )
-        fns = {"lin": lin, "eval": ev, "tu": tu}
-        _LIN_CACHE[robot] = fns
-    return fns
+    """The MPC's linearisation Functions, built once per robot."""
+    return robot.derived("mpc_functions", lambda: _build_functions(robot))
+
+
+def _build_functions(robot) -> dict[str, ca.Function]:
+    X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
+    tau, w = ca.SX.sym("tau", robot.n_wires), ca.SX.sym("w", 6)
+    f = robot.functions["forward_dynamics"](X, Xd, tau, w)
+    t = robot.functions["tensions"](X, Xd, tau, w)
+    outs = [
+        ca.jacobian(f, X),
+        ca.jacobian(f, Xd),
+        ca.jacobian(f, tau),
+        ca.jacobian(t, X),
+        ca.jacobian(t, Xd),
+        ca.jacobian(t, tau),
+    ]
+    lin = ca.Function(
+        "mpc_lin",
+        [X, Xd, tau, w],
+        [ca.densify(o) for o in outs],
+        ["X", "Xd", "tau", "w"],
+        ["Fq", "Fqd", "Fu", "Tq", "Tqd", "Tu"],
+    )
+    ev = ca.Function(
+        "mpc_eval",
+        [X, Xd, tau, w],
+        [ca.densify(f), ca.densify(t)],
+        ["X", "Xd", "tau", "w"],
+        ["f", "t"],
+    )
+    tu = ca.Function(
+        "mpc_tu",
+        [X, Xd, tau, w],
+        [ca.densify(ca.jacobian(t, tau))],
+        ["X", "Xd", "tau", "w"],
+        ["Tu"],
+    )
+    return {"lin": lin, "eval": ev, "tu": tu}
 
 
 def _lin_function(robot) -> ca.Function:
@@ -369,7 +368,12 @@ class MPC(Controller):
         if res.info.status_val == 1 and np.all(np.isfinite(z)):
             self._z, self._y = z, np.asarray(res.y, dtype=float)
             du, ok = self._project(X, Xd, j, t, z[nxv : nxv + self.n], t0)
-            self.status = "ok" if ok else "mpc: tension projection failed"
+            if ok:
+                self.set_status(ControllerStatus.OK)
+            else:
+                self.set_status(
+                    ControllerStatus.PROJECTION_FAILED, "mpc: tension projection failed"
+                )
             return self._U[j] + du
         # Not converged: take OSQP's last iterate (or the LQR law) and project its first input
         # onto the exact tension limits at the measured state, so the hard limits still hold.
@@ -380,8 +384,10 @@ class MPC(Controller):
             du, how = -self._K_lqr @ dx0, "LQR"
             self._z = self._y = None
         du, ok = self._project(X, Xd, j, t, du, t0)
-        self.status = f"mpc: {res.info.status}, {how} projected on the tension limits" + (
-            "" if ok else " (projection failed)"
+        self.set_status(
+            ControllerStatus.QP_NOT_SOLVED if ok else ControllerStatus.PROJECTION_FAILED,
+            f"mpc: {res.info.status}, {how} projected on the tension limits"
+            + ("" if ok else " (projection failed)"),
         )
         return self._U[j] + du
 
@@ -436,5 +442,5 @@ class MPC(Controller):
 def wrap_angles_pose(d: np.ndarray) -> np.ndarray:
     """Pose differences with the angle entries wrapped to (-pi, pi]."""
     d = np.array(d, dtype=float)
-    d[..., 3:6] = wrap_angles(d[..., 3:6])
+    d[..., 3:6] = wrap_angles_np(d[..., 3:6])
     return d

@@ -32,8 +32,10 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..evaluators import FastFunction
 from ..model import Robot
-from ..sim import FastFunction
+from ..rotations import wrap_angles_sym
+from ..signals import ControllerStatus
 from .base import Controller, gain_matrix
 
 __all__ = [
@@ -55,7 +57,7 @@ def _paper_pd_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray, with_load: bool)
     Ef = ca.diagcat(ca.DM.eye(3), E)
     Fg = -ca.mtimes(Ef.T, fns["gravity_wrench"](X) + w_load)
     e = Xr - X
-    e = ca.vertcat(e[0:3], ca.atan2(ca.sin(e[3:6]), ca.cos(e[3:6])))
+    e = ca.vertcat(e[0:3], wrap_angles_sym(e[3:6]))
     Q = ca.mtimes(ca.DM(Kp), e) + ca.mtimes(ca.DM(Kv), Xdr - Xd) + Fg
     tau0 = -ca.mtimes(J, ca.solve(ca.mtimes(J.T, J), Q))
     t_pred = fns["tensions"](X, Xd, tau0, w_load)
@@ -193,16 +195,10 @@ def _candidates(G: np.ndarray, h: np.ndarray, r: int) -> np.ndarray:
     return np.vstack(cands)
 
 
-_PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
 def _candidates_2(G: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Candidates for a two-dimensional null space (n = 8 wires), closed-form and vectorised."""
     m = G.shape[0]
-    if m not in _PAIRS:
-        i, j = np.triu_indices(m, 1)
-        _PAIRS[m] = (i, j)
-    i, j = _PAIRS[m]
+    i, j = np.triu_indices(m, 1)
     gx, gy = G[:, 0], G[:, 1]
     g2 = gx * gx + gy * gy
     single = (h / g2)[:, None] * G
@@ -221,7 +217,7 @@ class PaperPD(Controller):
         kp, kv: gains on the Euler-coordinate errors (see :func:`paper_pd_function`).
         margin: keep tensions at least this far (N) inside the limits (default 0).
 
-    ``status`` is "ok", or "tension-infeasible" when no null-space term keeps every wire within
+    ``status`` is ``OK``, or ``TENSION_INFEASIBLE`` when no null-space term keeps every wire within
     its limits (then the least-violating term is used).
     """
 
@@ -249,5 +245,11 @@ class PaperPD(Controller):
         _, _, Vt = np.linalg.svd(JT)
         N = Vt[6:].T
         v, ok = min_norm_nullspace(N, self._lo - t_pred, self._hi - t_pred)
-        self.status = "ok" if ok else "tension-infeasible"
+        if ok:
+            self.set_status(ControllerStatus.OK)
+        else:
+            self.set_status(
+                ControllerStatus.TENSION_INFEASIBLE,
+                "no null-space term keeps every wire within its limits: least-violating used",
+            )
         return tau0 + v

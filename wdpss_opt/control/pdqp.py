@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..sim import FastFunction
+from ..evaluators import FastFunction
+from ..signals import ControllerStatus
 from .base import Controller, Distributor, gain_matrix, law_functions
 
 __all__ = ["PDQP"]
@@ -59,5 +60,5 @@ class PDQP(Controller):
         e, edot, _, Af, wg = self._terms(X, Xd, Xr, Xdr, Xddr)
         w = self.Kp @ e + self.Kv @ edot - wg - self._load(t, X)
         tens, ok, msg = self._dist.solve(X, w, Af.reshape(6, self._n, order="F"))
-        self.status = "ok" if ok else msg
+        self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE, msg)
         return tens

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..plots import figure, save
+from ..rotations import attack_angle
 from ..sim import SimResult
 
 __all__ = ["plot_run", "plot_errors", "plot_tensions", "plot_table1", "plot_curve"]
@@ -19,7 +20,7 @@ def plot_run(res: SimResult, path: str | Path, title: str = "") -> Path:
     ax[0].plot(res.t, np.degrees(res.attack_angle()), label="plant")
     ax[0].plot(
         res.t,
-        np.degrees(np.arctan2(res.R_ref[:, 0, 2], res.R_ref[:, 0, 0])),
+        np.degrees(attack_angle(res.R_ref)),
         "--",
         label="reference",
     )

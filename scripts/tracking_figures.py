@@ -1,7 +1,8 @@
 """The tracking study behind ``docs/tracking.md``: Table 1, the paper's two claims, large-attack
 and wind-on sweeps, robustness Monte Carlo. Writes the figures and a JSON file of the numbers.
 
-Run: ``python -m wdpss_opt.control.experiments --out docs/img [--quick] [--workers 2]``.
+Run from the source tree: ``python scripts/tracking_figures.py --out docs/img [--workers 2]``
+(about 25 min on 2 cores); ``--quick`` is the reduced form CI runs (short runs, few cases).
 """
 
 from __future__ import annotations
@@ -16,9 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .plots import plot_curve, plot_errors, plot_run, plot_table1, plot_tensions
-from .tracking import (
-    ROOT,
+from wdpss_opt.studies import (
     attachment_curve,
     gain_curve,
     load_tracking,
@@ -28,7 +27,9 @@ from .tracking import (
     summarise,
     table1,
 )
+from wdpss_opt.studies.plots import plot_curve, plot_errors, plot_run, plot_table1, plot_tensions
 
+ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
 
 
@@ -165,7 +166,7 @@ def _mc(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
             f"limits {all(r['within_limits'] for r in rows)}"
         )
     results["monte_carlo"] = allrows
-    from ..plots import figure, save
+    from wdpss_opt.plots import figure, save
 
     fig, ax = figure(figsize=(6.5, 4))
     for c, rows in allrows.items():

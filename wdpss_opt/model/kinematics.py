@@ -19,16 +19,15 @@ Lengths in metres, poses ``X = (x, y, z, roll, pitch, yaw)`` in metres and radia
 from __future__ import annotations
 
 import dataclasses
-import weakref
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import InputError, KinematicsError, TopologyError
-from .rotations import euler_zyx_from_matrix, rot_zyx_np
+from ..errors import InputError, KinematicsError, TopologyError
+from ..rotations import euler_zyx_from_matrix, rot_zyx_np, rotation_angle, skew_np, wrap_angles_np
 
 if TYPE_CHECKING:
-    from .model import Robot
+    from .robot import Robot
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,22 +58,19 @@ class _Topology:
     others: tuple[int, ...]  # wires that fix roll about the nose-tail axis
 
 
-_TOPOLOGY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
 def closed_form_topology(robot: Robot) -> _Topology:
-    """Find the two three-wire joints and the roll wires, or raise :class:`TopologyError`."""
-    if robot in _TOPOLOGY:
-        topo = _TOPOLOGY[robot]
-        if isinstance(topo, TopologyError):
-            raise topo
-        return topo
-    try:
-        topo = _find_topology(robot.geometry.base, robot.geometry.attach)
-    except TopologyError as exc:
-        _TOPOLOGY[robot] = exc
-        raise
-    _TOPOLOGY[robot] = topo
+    """Find the two three-wire joints and the roll wires, or raise :class:`TopologyError`
+    (found once per robot)."""
+
+    def find() -> _Topology | TopologyError:
+        try:
+            return _find_topology(robot.geometry.base, robot.geometry.attach)
+        except TopologyError as exc:
+            return exc
+
+    topo = robot.derived("fk_topology", find)
+    if isinstance(topo, TopologyError):
+        raise topo
     return topo
 
 
@@ -138,7 +134,7 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         perp /= np.linalg.norm(perp)
         return 2 * np.outer(perp, perp) - np.eye(3)
     k = k / s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    K = skew_np(k)
     return np.eye(3) + s * K + (1 - c) * K @ K
 
 
@@ -226,9 +222,9 @@ def _roll_solutions(g, others, ell, N, d, R0, n_b) -> list[tuple[float, str]]:
 
 
 def _pose_distance(Xa: np.ndarray, Xb: np.ndarray) -> float:
-    dang = (Xa[3:] - Xb[3:] + np.pi) % (2 * np.pi) - np.pi
+    dang = wrap_angles_np(Xa[3:] - Xb[3:])
     Ra, Rb = rot_zyx_np(Xa[3:]), rot_zyx_np(Xb[3:])
-    rot = np.arccos(np.clip((np.trace(Ra.T @ Rb) - 1) / 2, -1, 1))
+    rot = float(rotation_angle(Ra.T @ Rb))
     return float(np.linalg.norm(Xa[:3] - Xb[:3]) + min(rot, np.linalg.norm(dang)))
 
 
@@ -270,7 +266,7 @@ def fk_numeric(robot: Robot, lengths, X0=None, tol: float = 1e-3, max_iter: int 
             f"lengths are inconsistent: the best pose leaves an RMS length residual of "
             f"{rms * 1e3:.3g} mm (tolerance {tol * 1e3:.3g} mm); no pose produces them"
         )
-    X[3:] = (X[3:] + np.pi) % (2 * np.pi) - np.pi
+    X[3:] = wrap_angles_np(X[3:])
     return FKResult(X, float(np.abs(r).max()), rms, it, converged, "numeric")
 
 

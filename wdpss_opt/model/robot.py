@@ -1,0 +1,251 @@
+"""The :class:`Robot`: a geometry, its CasADi model built once, and numpy wrappers.
+
+State rules (``docs/architecture.md``): the ``Robot`` is constant after construction and may be
+shared between threads. What is derived from it (mapped Functions, the twist-form model,
+per-interval kernels, topologies) lives in its own store, built once under a lock
+(:meth:`Robot.derived`); evaluation buffers live in per-thread
+:class:`~wdpss_opt.evaluators.Workspace` objects (:meth:`Robot.workspace`), never shared.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from ..evaluators import Workspace
+from ..geometry import Geometry
+from .expressions import build_functions
+from .twist import TwistModel
+
+T = TypeVar("T")
+
+
+def _as_batch(name: str, x, width: int) -> tuple[np.ndarray, bool]:
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 1 and a.shape[0] == width:
+        return a[None, :], False
+    if a.ndim == 2 and a.shape[1] == width:
+        return a, True
+    raise InputError(f"{name}: expected shape ({width},) or (N, {width}), got {a.shape}")
+
+
+@dataclass(eq=False)
+class Robot:
+    """A rig: its geometry and the CasADi functions of its model (built once, reused).
+
+    Numpy wrappers accept one pose ``(6,)`` or many ``(N, 6)``; many poses go through a
+    ``Function.map(N)`` built once per N. Vector outputs come back as ``(k,)`` or ``(N, k)``,
+    matrix outputs as ``(r, c)`` or ``(N, r, c)``. Safe to share between threads: every
+    thread evaluates through its own :class:`~wdpss_opt.evaluators.Workspace`.
+    """
+
+    geometry: Geometry
+    functions: dict[str, ca.Function] = field(init=False, repr=False)
+    _store: dict[Any, Any] = field(init=False, repr=False)
+    _lock: Any = field(init=False, repr=False)
+    _local: Any = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.functions = build_functions(self.geometry)
+        self._store = {}
+        self._lock = threading.RLock()
+        self._local = threading.local()
+
+    def __reduce__(self):  # pickles as its geometry (locks and buffers are rebuilt)
+        return (type(self), (self.geometry,))
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Robot:
+        return cls(Geometry.from_file(path))
+
+    # ------------------------------------------------------------------ derived state
+    def derived(self, key: Any, build: Callable[[], T]) -> T:
+        """``build()`` once per ``key`` for this robot, then the stored object.
+
+        For immutable things derived from the geometry (CasADi Functions and dicts of them,
+        topologies): built under the robot's lock, so threads never build twice or see half a
+        build. Mutable per-caller state does not belong here: see :meth:`per_thread`.
+        """
+        try:
+            return self._store[key]
+        except KeyError:
+            pass
+        with self._lock:
+            if key not in self._store:
+                self._store[key] = build()
+            return self._store[key]
+
+    def per_thread(self, key: Any, build: Callable[[], T]) -> T:
+        """``build()`` once per ``key`` and calling thread (mutable state: solvers, buffers)."""
+        store = self._local.__dict__.setdefault("store", {})
+        if key not in store:
+            store[key] = build()
+        return store[key]
+
+    def workspace(self) -> Workspace:
+        """The calling thread's evaluation buffers for :meth:`call`."""
+        return self.per_thread("workspace", Workspace)
+
+    @property
+    def twist(self) -> TwistModel:
+        """The singularity-free twist-form model (:mod:`wdpss_opt.model.twist`), built once."""
+        return self.derived("twist", lambda: TwistModel(self.geometry))
+
+    # ------------------------------------------------------------------ basic properties
+    @property
+    def n_wires(self) -> int:
+        return self.geometry.n_wires
+
+    @property
+    def home(self) -> np.ndarray:
+        return self.geometry.home.copy()
+
+    @property
+    def tension_min(self) -> np.ndarray:
+        return self.geometry.tension_min
+
+    @property
+    def tension_max(self) -> np.ndarray:
+        return self.geometry.tension_max
+
+    # ------------------------------------------------------------------ evaluation core
+    def mapped(self, name: str, n: int) -> ca.Function:
+        """``functions[name].map(n)``, built once per (name, n)."""
+        return self.derived(("map", name, n), lambda: self.functions[name].map(n, "serial"))
+
+    def _spec(self, name: str) -> tuple[list[int], list[str], list[tuple[int, int]]]:
+        """Input widths, input names and output shapes of ``functions[name]``."""
+
+        def build():
+            f = self.functions[name]
+            return (
+                [f.size1_in(i) for i in range(f.n_in())],
+                [f.name_in(i) for i in range(f.n_in())],
+                [(f.size1_out(k), f.size2_out(k)) for k in range(f.n_out())],
+            )
+
+        return self.derived(("spec", name), build)
+
+    def call(self, name: str, *args, workspace: Workspace | None = None) -> tuple[np.ndarray, ...]:
+        """Evaluate ``functions[name]`` on numpy arguments, batched when any is 2-D.
+
+        Single arguments are broadcast over a batch. Returns a tuple of numpy outputs: vectors
+        as ``(k,)`` or ``(N, k)``, matrices as ``(r, c)`` or ``(N, r, c)``. Evaluation goes
+        through CasADi's zero-copy buffer interface (numpy memory in and out), with the calling
+        thread's workspace unless one is given.
+        """
+        widths, in_names, out_shapes = self._spec(name)
+        if len(args) != len(widths):
+            raise InputError(f"{name}: expects {len(widths)} arguments, got {len(args)}")
+        batches = [
+            _as_batch(f"{name}: {in_names[i]}", a, w)
+            for i, (a, w) in enumerate(zip(args, widths, strict=True))
+        ]
+        sizes = {b.shape[0] for b, is_b in batches if is_b}
+        if len(sizes) > 1:
+            raise InputError(f"{name}: batched inputs have different lengths {sorted(sizes)}")
+        for (b, _), i in zip(batches, range(len(batches)), strict=True):
+            if not np.all(np.isfinite(b)):
+                raise InputError(f"{name}: input {in_names[i]} contains NaN or inf")
+        batched = bool(sizes)
+        N = sizes.pop() if batched else 1
+        ws = self.workspace() if workspace is None else workspace
+        fn = self.mapped(name, N) if batched else self.functions[name]
+        buf, trigger = ws.buffer(fn, (name, N if batched else None))
+        ins = [
+            np.ascontiguousarray(
+                b if (is_b or not batched) else np.broadcast_to(b, (N, b.shape[1]))
+            )
+            for b, is_b in batches
+        ]
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        outs = [np.empty((N * cols, rows)) for rows, cols in out_shapes]
+        for k, o in enumerate(outs):
+            buf.set_res(k, memoryview(o))
+        trigger()
+        result = []
+        for o, (rows, cols) in zip(outs, out_shapes, strict=True):
+            if cols == 1:
+                result.append(o if batched else o[0])
+            else:
+                block = o.reshape(N, cols, rows).transpose(0, 2, 1)
+                result.append(block if batched else np.ascontiguousarray(block[0]))
+        return tuple(result)
+
+    # ------------------------------------------------------------------ kinematics
+    def lengths(self, X) -> np.ndarray:
+        """Wire lengths l_i (m), shape (n,) or (N, n)."""
+        return self.call("lengths", X)[0]
+
+    def joints(self, X) -> np.ndarray:
+        """Model joints P_i in the fixed frame (m), shape (3, n) or (N, 3, n)."""
+        return self.call("joints", X)[0]
+
+    def unit_vectors(self, X) -> np.ndarray:
+        """Unit vectors u_i from P_i towards B_i, shape (3, n) or (N, 3, n)."""
+        return self.call("unit_vectors", X)[0]
+
+    def structure_matrix(self, X) -> np.ndarray:
+        """Structure matrix A (6, n) or (N, 6, n): wire wrench = A t."""
+        return self.call("structure_matrix", X)[0]
+
+    def length_jacobian(self, X) -> np.ndarray:
+        """J = dl/dX (n, 6) or (N, n, 6), X with Euler angles (rad)."""
+        return self.call("length_jacobian", X)[0]
+
+    def euler_rate_map(self, X) -> np.ndarray:
+        """E with omega = E att_dot, (3, 3) or (N, 3, 3)."""
+        return self.call("euler_rate_map", X)[0]
+
+    def gravity_wrench(self, X) -> np.ndarray:
+        """Gravity wrench (force, moment about the reference point), (6,) or (N, 6)."""
+        return self.call("gravity_wrench", X)[0]
+
+    # ------------------------------------------------------------------ dynamics
+    def _w(self, w_ext, X):
+        if w_ext is None:
+            return np.zeros(6)
+        return w_ext
+
+    def forward_dynamics(self, X, Xd, tau, w_ext=None) -> np.ndarray:
+        """Pose acceleration X_ddot (Euler-angle accelerations) for actuator forces tau (N)."""
+        return self.call("forward_dynamics", X, Xd, tau, self._w(w_ext, X))[0]
+
+    def tensions(self, X, Xd, tau, w_ext=None) -> np.ndarray:
+        """Wire tensions t = tau + M l_ddot + B l_dot implied by the state and tau (N)."""
+        return self.call("tensions", X, Xd, tau, self._w(w_ext, X))[0]
+
+    def inverse_dynamics(self, X, Xd, Xdd, w_ext=None) -> tuple[np.ndarray, np.ndarray]:
+        """Wrench the wires must exert (6,) and actuator forces f_act (n,) of the motion.
+
+        Any tension set t with ``A t = w_wires`` realises the motion with ``tau = t - f_act``.
+        """
+        return self.call("inverse_dynamics", X, Xd, Xdd, self._w(w_ext, X))
+
+    def residual(self, X, Xd, Xdd, tau, w_ext=None) -> np.ndarray:
+        """Wrench residual of Eq. (6), zero exactly when the motion obeys the dynamics."""
+        return self.call("residual", X, Xd, Xdd, tau, self._w(w_ext, X))[0]
+
+    # ------------------------------------------------------------------ forward kinematics
+    def fk(self, lengths, near=None, **options):
+        """Pose from wire lengths; the closed-form branch nearest ``near`` (or numeric).
+
+        See :func:`wdpss_opt.model.kinematics.fk`.
+        """
+        from .kinematics import fk
+
+        return fk(self, lengths, near=near, **options)
+
+    def fk_all(self, lengths):
+        """Every closed-form forward-kinematics branch (:func:`.kinematics.fk_all`)."""
+        from .kinematics import fk_all
+
+        return fk_all(self, lengths)

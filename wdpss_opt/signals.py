@@ -1,0 +1,60 @@
+"""What flows around the closed loop, shared by the simulator and the controllers.
+
+The simulator (:mod:`wdpss_opt.sim`) holds a controller; a controller (:mod:`wdpss_opt.control`)
+sees a model and a measurement and never imports the simulator. Both meet here:
+
+* :class:`ControllerStatus`: what a controller says about its last step.
+* :class:`Controller` (protocol): ``reset(model, reference, dt, load=None)`` once, then
+  ``step(t, X, Xd) -> tau`` per control period with the measured pose ``X`` (m, rad; Z-Y-X
+  Euler angles) and its rate ``Xd``; ``tau`` (N, one per wire) reels the wire in
+  (``M l_ddot + B l_dot = t - tau``).
+* :class:`Reference` (protocol): ``duration`` (s) and ``sample(t) -> (X, Xd, Xdd, tau or None)``.
+* :data:`Load`: ``load(t, X) -> (6,)``, an external wrench (N, N m; fixed frame, about the
+  reference point), e.g. the aero model's at the tunnel speed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from enum import StrEnum
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .model import Robot
+
+__all__ = ["ControllerStatus", "Controller", "Reference", "Load"]
+
+#: An external load: ``load(t, X) -> (6,)`` wrench (fixed frame, about the reference point).
+Load = Callable[[float, np.ndarray], np.ndarray]
+
+
+class ControllerStatus(StrEnum):
+    """Outcome of a controller's last step; anything but ``OK`` is a degraded step.
+
+    ``detail`` on the controller (a string) says why, with numbers.
+    """
+
+    OK = "ok"
+    #: no tensions within the limits realise the commanded wrench: the nearest were clipped.
+    TENSION_INFEASIBLE = "tension-infeasible"
+    #: the MPC's QP was not solved; its fallback was projected on the tension limits.
+    QP_NOT_SOLVED = "qp-not-solved"
+    #: the projection of a command on the tension limits failed.
+    PROJECTION_FAILED = "projection-failed"
+
+
+class Reference(Protocol):
+    duration: float
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]: ...
+
+
+class Controller(Protocol):
+    name: str
+    status: ControllerStatus
+
+    def reset(self, model: Robot, reference: Any, dt: float, load: Load | None = None) -> None: ...
+
+    def step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray: ...

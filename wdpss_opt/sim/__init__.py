@@ -1,0 +1,30 @@
+"""Closed-loop simulation of a WDPSS (``docs/tracking.md``).
+
+* :mod:`.plant`: the rig, the model layer's twist-form dynamics with unilateral wires,
+  integrated by RK4 over control periods.
+* :mod:`.events`: slack events and re-tension impulses.
+* :mod:`.sensor`: pose noise and delay.
+* :mod:`.loop`: :func:`simulate`, the loop that holds a controller (any object with the
+  :class:`wdpss_opt.signals.Controller` interface).
+* :mod:`.result`: :class:`SimResult`, the record of a run.
+
+Orientation errors are computed on SO(3): ``angle = |log(R_ref^T R)|``. The attack angle is the
+aero model's ``alpha = atan2(R[0, 2], R[0, 0])`` (the wind along +x in body axes), equal to the
+pitch when roll and yaw are zero, and well defined through +/-90 degrees of pitch.
+"""
+
+from .events import SlackEvent
+from .loop import simulate
+from .plant import Plant, period_functions
+from .result import SimResult
+from .sensor import Sensor, SensorModel
+
+__all__ = [
+    "Plant",
+    "Sensor",
+    "SensorModel",
+    "SimResult",
+    "SlackEvent",
+    "period_functions",
+    "simulate",
+]

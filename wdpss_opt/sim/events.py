@@ -1,0 +1,84 @@
+"""Wire events in the plant: slack wires, and re-tension by an inelastic impulse.
+
+A taut wire whose tension would fall below zero turns slack (a *slack event*, recorded with its
+time); a slack wire whose gap ``lw - l`` closes turns taut again through an inelastic impulse
+along the wire (a *re-tension*). :func:`resolve` makes the taut/slack mask of a
+:class:`~wdpss_opt.sim.plant.Plant` consistent at its current state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .plant import Plant
+
+__all__ = ["SlackEvent", "resolve", "retension"]
+
+
+@dataclass(frozen=True)
+class SlackEvent:
+    """A wire changing state in the plant: ``kind`` is "slack" or "retension"."""
+
+    time: float
+    wire: int  # 0-based
+    kind: str
+    tension: float  # the would-be tension (slack) or the impulse in N s (re-tension)
+
+
+def resolve(plant: Plant, tau: np.ndarray, w_ext: np.ndarray) -> None:
+    """Make the taut/slack mask consistent at the current state (events recorded).
+
+    Slack wires whose gap has closed re-tension first (impulse). Then the complementarity
+    problem of the wires that are taut or just touching (gap 0, same speed) is solved by
+    Murty's least-index principal pivoting, which terminates because the map from wire
+    forces to wire accelerations is positive definite: a taut wire needs ``t >= 0``, a wire
+    that goes slack needs its would-be tension ``tau + m l_ddot + b l_dot <= 0`` (its drum
+    then pays out faster than the joint moves away, so the gap opens).
+    """
+    if not plant.unilateral:
+        return
+    n = plant.n
+    if np.any(plant.s == 0):
+        gap = plant.x[18 : 18 + n] - plant.lengths_rates(plant.x)[0]
+        for i in np.nonzero((plant.s == 0) & (gap < 0.0))[0]:
+            retension(plant, int(i))
+    s0 = plant.s.copy()
+    touching = np.zeros(n, dtype=bool)  # slackened at this instant (gap 0, speeds equal)
+    x = plant.x
+    for _ in range(4 * 2 ** min(n, 10)):
+        _, t_all, _ = plant.dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, plant.s)
+        viol = ((plant.s == 1) & (t_all < 0.0)) | (touching & (plant.s == 0) & (t_all > 0.0))
+        if not np.any(viol):
+            break
+        i = int(np.argmax(viol))
+        if plant.s[i] == 1:
+            plant.s[i] = 0.0
+            touching[i] = True
+            plant.sync_drums(np.arange(n) == i)
+        else:
+            plant.s[i] = 1.0
+    for i in np.nonzero((s0 == 1) & (plant.s == 0))[0]:
+        _, t_all, _ = plant.dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, s0)
+        plant.events.append(SlackEvent(plant.t, int(i), "slack", float(t_all[i])))
+
+
+def retension(plant: Plant, i: int) -> None:
+    """Inelastic impulse that makes slack wire i taut again (drum and joint speeds match)."""
+    x = plant.x
+    n = plant.n
+    _, _, Hf = plant.dyn(x[0:3], x[3:12], x[12:15], x[15:18], np.zeros(n), np.zeros(6), plant.s)
+    H = Hf.reshape(6, 6, order="F")
+    _, ld, Af = plant.lengths_rates(x)
+    a = Af.reshape(6, n, order="F")[:, i].copy()
+    Hia = np.linalg.solve(H, a)
+    lwd = x[18 + n + i]
+    impulse = (ld[i] - lwd) / (1.0 / plant.robot.geometry.actuator_inertia[i] + a @ Hia)
+    impulse = max(impulse, 0.0)
+    plant.x[12:18] += Hia * impulse
+    plant.s[i] = 1.0
+    plant.sync_drums(np.arange(n) == i)
+    plant.events.append(SlackEvent(plant.t, i, "retension", float(impulse)))

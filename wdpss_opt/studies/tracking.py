@@ -1,0 +1,267 @@
+"""Tracking runs from files: a tracking file becomes a :class:`TrackingSetup`, :func:`run`
+simulates one controller on it.
+
+A *tracking file* (TOML, format in ``docs/tracking.md``) names a planner scenario (geometry,
+sweep, wind) and adds what tracking needs: the reference (analytic or planned), the simulation
+rate, the sensor, the controller model's errors and each controller's gains. A planner scenario
+file can also be given directly (all tracking options at their defaults). Unknown keys are
+errors (:class:`~wdpss_opt.errors.ScenarioError` naming the file, the field and the reason).
+
+Python use::
+
+    from wdpss_opt.studies import load_tracking, run, table1
+
+    setup = load_tracking("problems/track_paper.toml")
+    res = run(setup, "mpc")                      # a SimResult
+    tab = table1({"mpc": res}, setup.reference)  # the paper's 10 points
+    print(tab.format())
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control import Controller
+from ..control.reference import PlanReference, from_scenario
+from ..control.registry import CONTROLLERS, make_controller
+from ..errors import InputError, ScenarioError
+from ..evaluators import FastFunction
+from ..fields import Fields, read_toml
+from ..geometry import perturbed_geometry
+from ..model import Robot
+from ..sim import SensorModel, SimResult, simulate
+
+__all__ = ["TrackingSetup", "load_tracking", "run"]
+
+_TOP = {
+    "name",
+    "description",
+    "scenario",
+    "reference",
+    "controllers",
+    "simulation",
+    "sensor",
+    "model_error",
+} | set(CONTROLLERS)
+_SIM = {"rate_hz", "substeps", "duration", "unilateral"}
+_SENSOR = {"position_noise_mm", "attitude_noise_deg", "rate_noise", "delay_periods", "seed"}
+_MODEL_ERR = {"attach_mm", "base_mm", "mass_rel", "inertia_rel", "aero_rel", "seed"}
+
+
+# ---------------------------------------------------------------------------------- setup
+@dataclasses.dataclass(frozen=True, eq=False)
+class TrackingSetup:
+    """Everything a closed-loop run needs (see the module docstring)."""
+
+    name: str
+    source: str
+    scenario: Any  # wdpss_opt.scenario.Scenario
+    plant: Robot
+    reference: Any
+    controllers: tuple[str, ...]
+    options: dict[str, dict[str, Any]]
+    rate: float = 1000.0
+    substeps: int = 4
+    duration: float | None = None
+    unilateral: bool = True
+    sensor: SensorModel = SensorModel()
+    model_error: dict[str, float] = dataclasses.field(default_factory=dict)
+    data: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    def controller_model(self) -> Robot:
+        """The controller's rig: the plant, or a perturbed copy when model errors are set."""
+        me = self.model_error
+        if not any(me.get(k, 0.0) for k in ("attach_mm", "base_mm", "mass_rel", "inertia_rel")):
+            return self.plant
+        cached = self.__dict__.get("_controller_model")
+        if cached is not None:  # built once per setup: every run of it shares the model
+            return cached
+        g = perturbed_geometry(
+            self.plant.geometry,
+            attach_error=me.get("attach_mm", 0.0) * 1e-3,
+            base_error=me.get("base_mm", 0.0) * 1e-3,
+            mass_error=me.get("mass_rel", 0.0),
+            inertia_error=me.get("inertia_rel", 0.0),
+            rng=int(me.get("seed", 1)),
+        )
+        model = Robot(g)
+        object.__setattr__(self, "_controller_model", model)  # frozen dataclass: cache only
+        return model
+
+    def loads(self) -> tuple[Any, Any]:
+        """(plant load, controller load): aerodynamic wrenches ``load(t, X)`` or None."""
+        V = float(self.scenario.wind_speed)
+        if V <= 0:
+            return None, None
+        from ..aero import AeroModel
+
+        aero = AeroModel.from_file(self.scenario.aero_data)
+        fn = FastFunction(aero.casadi_function())
+        scale = 1.0 + float(self.model_error.get("aero_rel", 0.0))
+
+        def plant_load(t: float, X: np.ndarray) -> np.ndarray:
+            return fn(X, V)[0].copy()
+
+        def ctrl_load(t: float, X: np.ndarray) -> np.ndarray:
+            return scale * fn(X, V)[0].copy()
+
+        return plant_load, ctrl_load
+
+    def replace(self, **changes: Any) -> TrackingSetup:
+        return dataclasses.replace(self, **changes)
+
+
+def _err(src: str, field: str, reason: str) -> ScenarioError:
+    return ScenarioError(src, field, reason)
+
+
+def _keys(src: str, where: str, table: Any, allowed: set[str]) -> dict:
+    return Fields(src, ScenarioError).keys(where, table, allowed)
+
+
+def _num(src: str, field: str, v: Any, lo: float | None = None, strict: bool = False) -> float:
+    return Fields(src, ScenarioError).number(field, v, lo=lo, strict_lo=strict)
+
+
+def load_tracking(path: str | Path) -> TrackingSetup:
+    """Read a tracking file (or a planner scenario file) into a :class:`TrackingSetup`."""
+    from ..scenario import load_scenario
+
+    p = Path(path)
+    data = read_toml(p, ScenarioError)
+    src = str(p)
+    if "scenario" not in data:  # a planner scenario file: tracking defaults
+        sc = load_scenario(p)
+        return _setup_from(src, {}, sc)
+    _keys(src, "", data, _TOP)
+    if not isinstance(data["scenario"], str):
+        raise _err(src, "scenario", "must be the path of a planner scenario file")
+    sc_path = (p.parent / data["scenario"]).resolve()
+    if not sc_path.exists():
+        raise _err(src, "scenario", f"file {sc_path} does not exist")
+    sc = load_scenario(sc_path)
+    return _setup_from(src, data, sc)
+
+
+def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
+    ref_kind = data.get("reference", "analytic")
+    if ref_kind not in ("analytic", "plan"):
+        raise _err(src, "reference", f"must be 'analytic' or 'plan', got {ref_kind!r}")
+    if ref_kind == "plan":
+        from ..planning import plan
+
+        reference = PlanReference(plan(sc))
+    else:
+        try:
+            reference = from_scenario(sc)
+        except InputError as exc:
+            raise _err(src, "reference", str(exc)) from None
+    ctrls = data.get("controllers", ["paper-pd", "pd-qp", "ctc", "mpc"])
+    if not isinstance(ctrls, list) or not ctrls:
+        raise _err(src, "controllers", "must be a non-empty list of controller names")
+    for c in ctrls:
+        if c not in CONTROLLERS:
+            raise _err(
+                src, "controllers", f"unknown controller {c!r} (valid: {', '.join(CONTROLLERS)})"
+            )
+    options = {}
+    for name, entry in CONTROLLERS.items():
+        options[name] = dict(_keys(src, name, data.get(name, {}), set(entry.options)))
+    simd = _keys(src, "simulation", data.get("simulation", {}), _SIM)
+    rate = _num(src, "simulation.rate_hz", simd.get("rate_hz", 1000.0), 0.0, strict=True)
+    sub = simd.get("substeps", 4)
+    if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
+        raise _err(src, "simulation.substeps", f"must be a whole number >= 1, got {sub!r}")
+    dur = simd.get("duration")
+    dur = None if dur is None else _num(src, "simulation.duration", dur, 0.0, strict=True)
+    uni = simd.get("unilateral", True)
+    if not isinstance(uni, bool):
+        raise _err(src, "simulation.unilateral", "must be true or false")
+    sd = _keys(src, "sensor", data.get("sensor", {}), _SENSOR)
+    rn = sd.get("rate_noise", [0.0, 0.0])
+    if not isinstance(rn, list) or len(rn) != 2:
+        raise _err(src, "sensor.rate_noise", "must be [m/s, deg/s]")
+    delay = sd.get("delay_periods", 0)
+    if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+        raise _err(src, "sensor.delay_periods", f"must be a whole number >= 0, got {delay!r}")
+    sensor = SensorModel(
+        position_noise=_num(src, "sensor.position_noise_mm", sd.get("position_noise_mm", 0.0), 0.0)
+        * 1e-3,
+        attitude_noise=math.radians(
+            _num(src, "sensor.attitude_noise_deg", sd.get("attitude_noise_deg", 0.0), 0.0)
+        ),
+        rate_noise=(
+            _num(src, "sensor.rate_noise[0]", rn[0], 0.0),
+            math.radians(_num(src, "sensor.rate_noise[1]", rn[1], 0.0)),
+        ),
+        delay=delay,
+        seed=int(_num(src, "sensor.seed", sd.get("seed", 0), 0.0)),
+    )
+    me = _keys(src, "model_error", data.get("model_error", {}), _MODEL_ERR)
+    model_error = {}
+    for k in _MODEL_ERR:
+        if k in me:
+            lo = 0.0 if k in ("attach_mm", "base_mm", "seed") else -0.99
+            model_error[k] = _num(src, f"model_error.{k}", me[k], lo)
+    setup = TrackingSetup(
+        name=str(data.get("name", sc.name)),
+        source=src,
+        scenario=sc,
+        plant=sc.robot,
+        reference=reference,
+        controllers=tuple(ctrls),
+        options=options,
+        rate=rate,
+        substeps=int(sub),
+        duration=dur,
+        unilateral=uni,
+        sensor=sensor,
+        model_error=model_error,
+        data=data,
+    )
+    for name in CONTROLLERS:  # fail now, not in the middle of a batch
+        try:
+            make_controller(name, options[name])
+        except InputError as exc:
+            raise _err(src, name, str(exc)) from None
+    return setup
+
+
+def run(
+    setup: TrackingSetup,
+    controller: str | Controller,
+    *,
+    duration: float | None = None,
+    progress: Any = None,
+    **overrides: Any,
+) -> SimResult:
+    """One closed-loop run of ``setup`` with a controller (name or instance).
+
+    ``overrides`` go to :func:`wdpss_opt.sim.simulate` (e.g. ``sensor=``, ``controller_model=``).
+    The run lasts the reference's duration plus two periods (so the end point is sampled).
+    """
+    ctrl = (
+        make_controller(controller, setup.options.get(controller))
+        if isinstance(controller, str)
+        else controller
+    )
+    plant_load, ctrl_load = setup.loads()
+    rate = overrides.get("rate", setup.rate)
+    T = duration or setup.duration or setup.reference.duration + 2.0 / rate
+    kw = dict(
+        rate=setup.rate,
+        substeps=setup.substeps,
+        controller_model=setup.controller_model(),
+        sensor=setup.sensor,
+        load=plant_load,
+        controller_load=ctrl_load,
+        unilateral=setup.unilateral,
+        progress=progress,
+    )
+    kw.update(overrides)
+    return simulate(setup.plant, ctrl, setup.reference, T, **kw)
