@@ -402,7 +402,7 @@ def test_pose_data_matches_the_model_wrappers(robot):
     assert np.abs(A1 - A0).max() > 1e-3
 
 
-def test_osqp_variants_and_fallbacks_agree_with_polygon(robot, monkeypatch):
+def test_osqp_variants_and_fallbacks_agree_with_polygon(robot):
     """Warm, same instance without warm start, new set-up per pose, no OSQP polish (so every
     answer goes through the exact active-set check) and OSQP's public wrapper all give the
     polygon optimum."""
@@ -422,16 +422,8 @@ def test_osqp_variants_and_fallbacks_agree_with_polygon(robot, monkeypatch):
         "no polish": T.TensionSolver(
             robot, include_gravity=False, osqp_settings={"polishing": False}
         ),
-        "public wrapper": T.TensionSolver(robot, include_gravity=False),
+        "public wrapper": T.TensionSolver(robot, include_gravity=False, osqp_fast_path=False),
     }
-    be = solvers["public wrapper"]._backend
-    setup = be._setup
-
-    def public_only():
-        setup()
-        be._ext = None
-
-    monkeypatch.setattr(be, "_setup", public_only)
     for name, s in solvers.items():
         t = np.empty_like(ref.tensions)
         for k in range(len(P)):
@@ -446,12 +438,15 @@ def test_osqp_variants_and_fallbacks_agree_with_polygon(robot, monkeypatch):
             )
             t[k] = r.tensions
         assert np.abs(t - ref.tensions).max() <= 1e-8, name
-    assert be._ext is None  # the public-wrapper solver really ran without the fast path
+    # the public-wrapper solver really ran without the fast path, the others with it
+    assert not solvers["public wrapper"].backend.fast_path
+    assert solvers["warm"].backend.fast_path
 
 
 def test_kkt_certificate_accepts_optima_and_rejects_non_optima(robot):
     """certify accepts OSQP's polished pair (its tensions are the polygon optimum) and rejects
     feasible non-optimal tensions, wrong-signed multipliers and a broken wrench."""
+    from wdpss_opt.tension.backend import Outcome
     from wdpss_opt.tension.check import certify, kkt_system
     from wdpss_opt.tension.osqp_backend import OsqpBackend
 
@@ -463,8 +458,9 @@ def test_kkt_certificate_accepts_optima_and_rejects_non_optima(robot):
     be = OsqpBackend(spec)
     tested_active = 0
     for k in range(len(P)):
-        kind, x, y, _, _ = be.solve(A[k], b[k])
-        assert kind == "solved"
+        a = be.attempt(A[k], b[k])
+        assert a.outcome is Outcome.SOLVED
+        x, y = a.x, a.y
         K = kkt_system(spec, A[k], b[k])
         out = certify(spec, *K, x, y)
         assert out, f"pose {k}: the certificate rejected an optimum"

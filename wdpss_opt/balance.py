@@ -11,19 +11,20 @@ Uncertainty, first order: with tension noise covariance ``S_t`` (N^2) and pose n
 ``S_X`` (m^2, rad^2), ``cov(w_aero) = A S_t A^T + J_X S_X J_X^T`` where ``J_X = d w_aero / d X``
 (at the measured tensions) is taken exactly with CasADi. Rate and acceleration estimates are
 taken as exact (set them to zero for a static balance).
+
+State: the CasADi Function (and its maps per batch size) is built once per robot and kept by
+the robot (:meth:`Robot.derived <wdpss_opt.model.Robot.derived>`); it is evaluated through
+CasADi's ordinary call, which allocates per call, so threads may share the robot.
 """
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from .errors import InputError
-
-_FN: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 @dataclass(frozen=True)
@@ -39,9 +40,10 @@ class AeroEstimate:
         return np.sqrt(np.diagonal(self.covariance, axis1=-2, axis2=-1))
 
 
-def _function(robot) -> dict:
-    entry = _FN.get(robot)
-    if entry is None:
+def _function(robot) -> ca.Function:
+    """``(X, Xd, Xdd, t) -> (w_aero, J_X, A)``, built once per robot (robot.derived)."""
+
+    def build():
         n = robot.n_wires
         X, Xd, Xdd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6), ca.SX.sym("Xdd", 6)
         t = ca.SX.sym("t", n)
@@ -49,16 +51,20 @@ def _function(robot) -> dict:
         w_wires, _ = robot.functions["inverse_dynamics"](X, Xd, Xdd, ca.DM.zeros(6))
         w = w_wires - ca.mtimes(A, t)
         J = ca.jacobian(w, X)
-        f = ca.Function(
+        return ca.Function(
             "aero_balance",
             [X, Xd, Xdd, t],
             [w, ca.reshape(J, -1, 1), ca.reshape(A, -1, 1)],
             ["X", "Xd", "Xdd", "t"],
             ["w_aero", "J_X", "A"],
         )
-        entry = {"f": f, "maps": {}}
-        _FN[robot] = entry
-    return entry
+
+    return robot.derived("balance.aero", build)
+
+
+def _mapped(robot, N: int) -> ca.Function:
+    """:func:`_function` mapped over N poses, built once per (robot, N)."""
+    return robot.derived(("balance.aero_map", N), lambda: _function(robot).map(N, "serial"))
 
 
 def _cov(name: str, value, k: int, N: int) -> np.ndarray:
@@ -118,13 +124,7 @@ def estimate_aero(robot, X, t, Xd=None, Xdd=None, sigma_t=0.0, sigma_X=0.0) -> A
             raise InputError(f"{name}: contains NaN or inf")
     St = _cov("sigma_t", sigma_t, n, N)
     SX = _cov("sigma_X", sigma_X, 6, N)
-    entry = _function(robot)
-    f = entry["f"]
-    if N > 1:
-        f = entry["maps"].get(N)
-        if f is None:
-            f = entry["f"].map(N, "serial")
-            entry["maps"][N] = f
+    f = _mapped(robot, N) if N > 1 else _function(robot)
     args = [np.broadcast_to(v, (N, v.shape[1])).T for v in (Xa, Xda, Xdda, ta)]
     w, J, A = f(*args)
     w = np.asarray(w).T
@@ -142,5 +142,5 @@ def pose_jacobian(robot, X, t, Xd=None, Xdd=None) -> np.ndarray:
     Xa = np.asarray(X, dtype=float)
     ta = np.asarray(t, dtype=float)
     z = np.zeros(6)
-    out = _function(robot)["f"](Xa, z if Xd is None else Xd, z if Xdd is None else Xdd, ta)
+    out = _function(robot)(Xa, z if Xd is None else Xd, z if Xdd is None else Xdd, ta)
     return np.asarray(out[1]).reshape(6, 6, order="F")

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import loads
-from .tension import distribute_many, make_spec, pose_data
+from .tension import default_solver, distribute_many, make_spec, pose_data
 
 AXES = {"roll": 3, "pitch": 4, "yaw": 5}
 MAPS = (("pitch", "yaw"), ("pitch", "roll"))
@@ -115,10 +115,6 @@ class WorkspaceResult:
         return "\n".join(lines)
 
 
-def _solver(robot) -> str:
-    return "polygon" if robot.n_wires == 8 else "osqp"
-
-
 def _cond(A: np.ndarray) -> np.ndarray:
     s = np.linalg.svd(A, compute_uv=False)
     full = s[:, -1] > RANK_TOL * s[:, 0]
@@ -134,7 +130,7 @@ class _Evaluator:
         self.aero = aero
         self.t_min, self.t_max = t_min, t_max
         self.progress = progress
-        self.solver = _solver(robot)
+        self.solver = default_solver(robot)
 
     def __call__(self, P: np.ndarray, desc: str = "", chunk: int = 400):
         N = P.shape[0]

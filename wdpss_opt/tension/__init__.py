@@ -11,7 +11,10 @@ arbitrary total wrench. The wires must produce ``b = -(w_grav + w_ext)``. Defaul
 middle of the limits, ``W = I``; ``W`` may be any symmetric positive definite (n, n) matrix, or
 (n,) positive diagonal weights.
 
-Solvers (``solver=``), one module each:
+Solvers (``solver=``), one backend each (:mod:`.registry`: :data:`BACKENDS`,
+:func:`backend_names`; every backend implements :class:`~.backend.Backend` and reports an
+:class:`~.backend.Attempt`; an unknown name raises :class:`UnknownSolverError` listing the valid
+ones):
 
 * ``"osqp"`` (:mod:`.osqp_backend`): OSQP set up once per :class:`TensionSolver` with a fixed
   sparsity pattern (explicit zeros kept), updated and warm-started per pose, polished.
@@ -20,6 +23,13 @@ Solvers (``solver=``), one module each:
   and the fast batch path.
 * any qpsolvers backend by name (:mod:`.qpsolvers_backend`: ``"quadprog"``, ``"daqp"``,
   ``"proxqp"``, ``"clarabel"``, ...).
+
+:func:`default_solver` is the choice for batches: ``"polygon"`` for 8 wires, else ``"osqp"``.
+
+Threads: a robot may be shared; :func:`distribute`, :func:`distribute_many` and
+:func:`pose_data` use the calling thread's solvers and buffers (kept by the robot per thread).
+A :class:`TensionSolver` belongs to the thread that created it and raises
+:class:`~wdpss_opt.errors.SharedStateError` elsewhere.
 
 Every answer is verified (:mod:`.check`) before it is reported: ``"solved"`` means every tension
 lies within its limits exactly, the wrench residual is <= :data:`RESIDUAL_TOL` (1e-8 N, N m)
@@ -36,20 +46,31 @@ certificate for ``"osqp"`` and from the bounded least-squares residual otherwise
 never NaN.
 
 Modules: :mod:`.result` (result types), :mod:`.problem` (options, input checks, A and gravity
-per pose), :mod:`.check`, :mod:`.infeasible`, the backends, :mod:`.api` (entry points).
+per pose), :mod:`.check`, :mod:`.infeasible`, :mod:`.backend` (the backend interface), the
+backends, :mod:`.registry` (names), :mod:`.api` (entry points).
 """
 
-from .api import TensionSolver, distribute, distribute_many
+from .api import TensionSolver, cached_solver, distribute, distribute_many
+from .backend import Attempt, Backend, Outcome
 from .problem import Spec, make_spec, pose_data
+from .registry import BACKENDS, UnknownSolverError, backend_names, default_solver
 from .result import RESIDUAL_TOL, Status, TensionBatch, TensionResult
 
 __all__ = [
+    "BACKENDS",
     "RESIDUAL_TOL",
+    "Attempt",
+    "Backend",
+    "Outcome",
     "Spec",
     "Status",
     "TensionBatch",
     "TensionResult",
     "TensionSolver",
+    "UnknownSolverError",
+    "backend_names",
+    "cached_solver",
+    "default_solver",
     "distribute",
     "distribute_many",
     "make_spec",

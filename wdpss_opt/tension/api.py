@@ -1,22 +1,30 @@
 """Public entry points: :class:`TensionSolver` (hot loops), :func:`distribute` (one pose),
-:func:`distribute_many` (N poses)."""
+:func:`distribute_many` (N poses).
+
+Threads: a :class:`TensionSolver` belongs to the thread that created it (it raises
+:class:`~wdpss_opt.errors.SharedStateError` elsewhere). :func:`distribute` and
+:func:`distribute_many` may be called from any number of threads sharing one robot: each call
+uses the calling thread's own solver and evaluation buffers.
+"""
 
 from __future__ import annotations
 
+import threading
 import time
-from collections.abc import Sequence
+from collections import OrderedDict
 
 import numpy as np
 
-from ..errors import InfeasibleError, InputError, SolverError
-from . import polygon
-from .check import verified
-from .infeasible import diagnose, pose_text
-from .osqp_backend import OsqpBackend
-from .problem import finite, make_spec, pose, pose_evaluator, structure, wrench
+from ..errors import InfeasibleError, InputError, SharedStateError, SolverError
+from .backend import Backend
+from .problem import make_spec, pose, pose_evaluator, structure, wrench
 from .problem import poses as _poses
-from .qpsolvers_backend import QpsolversBackend, check_solver
+from .registry import check_solver, make_backend
 from .result import Status, TensionBatch, TensionResult
+
+SOLVER_CACHE_SIZE = 8
+"""Solvers :func:`distribute` keeps per robot and thread (one per set of options, least
+recently used dropped first)."""
 
 
 class TensionSolver:
@@ -27,11 +35,19 @@ class TensionSolver:
     may be given (e.g. from a perturbed model); ``X`` is then only used for gravity and the
     messages and may be None when ``include_gravity=False``.
 
+    ``solver`` names the backend (:func:`~wdpss_opt.tension.registry.backend_names`; an unknown
+    name raises :class:`~wdpss_opt.tension.registry.UnknownSolverError` listing the valid ones).
     With ``solver="osqp"`` the OSQP instance is set up on the first call and then only updated
     (``Ax``, ``l``, ``u``; same sparsity pattern) and warm-started from the previous pose.
     ``warm_start=False`` keeps the instance but starts every solve from zero; :meth:`reset`
-    drops it (the next solve sets OSQP up anew). ``osqp_settings`` overrides settings.
-    One solver is not thread-safe (it owns OSQP's workspace and CasADi evaluation buffers).
+    drops it (the next solve sets OSQP up anew). ``osqp_settings`` overrides OSQP settings;
+    ``osqp_fast_path=False`` drives OSQP only through its public Python wrapper (same answers,
+    ~15 us slower per pose). Those two are OSQP options: given with another solver they raise
+    :class:`~wdpss_opt.errors.InputError`.
+
+    One solver belongs to the thread that created it (it owns OSQP's workspace and CasADi
+    evaluation buffers): using it from another thread raises
+    :class:`~wdpss_opt.errors.SharedStateError`. Create one per thread.
     """
 
     def __init__(
@@ -45,31 +61,44 @@ class TensionSolver:
         include_gravity: bool = True,
         warm_start: bool = True,
         osqp_settings: dict | None = None,
+        *,
+        osqp_fast_path: bool = True,
     ):
+        self._owner = threading.get_ident()
         self.robot = robot
         self.solver = check_solver(solver)
+        options: dict = {}
+        if solver == "osqp":
+            options = dict(warm_start=warm_start, settings=osqp_settings, fast_path=osqp_fast_path)
+        elif osqp_settings is not None or not osqp_fast_path:
+            raise InputError(
+                f"osqp_settings / osqp_fast_path are options of solver 'osqp', not {solver!r}"
+            )
         self.spec = make_spec(
             robot, t_ref=t_ref, W=W, t_min=t_min, t_max=t_max, include_gravity=include_gravity
         )
-        if solver == "polygon" and self.spec.n != 8:
-            raise InputError(
-                f"solver 'polygon' needs redundancy 2 (8 wires), the rig has {self.spec.n}"
-            )
-        if solver == "osqp":
-            self._backend = OsqpBackend(self.spec, warm_start, osqp_settings)
-        elif solver == "polygon":
-            self._backend = None
-        else:
-            self._backend = QpsolversBackend(self.spec, solver)
+        self.backend: Backend = make_backend(solver, self.spec, **options)
         self._data = pose_evaluator(robot)
+
+    def _check_thread(self) -> None:
+        raise SharedStateError(
+            "TensionSolver belongs to the thread that created it and must not be shared between "
+            "threads: create one per thread (distribute() does that for you)"
+        )
 
     def reset(self) -> None:
         """Forget the warm start (the next OSQP solve sets OSQP up anew and starts cold)."""
-        if self._backend is not None:
-            self._backend.reset()
+        if threading.get_ident() != self._owner:
+            self._check_thread()
+        self.backend.reset()
 
     def required_wrench(self, X, w_ext=None, A=None) -> tuple[np.ndarray, np.ndarray]:
         """(A, b): structure matrix and the wrench b = -(w_grav + w_ext) the wires must make."""
+        if threading.get_ident() != self._owner:
+            self._check_thread()
+        return self._wrench(X, w_ext, A)
+
+    def _wrench(self, X, w_ext, A) -> tuple[np.ndarray, np.ndarray]:
         spec = self.spec
         if X is None:
             if A is None or spec.include_gravity:
@@ -93,46 +122,29 @@ class TensionSolver:
 
     def solve(self, X=None, w_ext=None, A=None) -> TensionResult:
         """Tensions for one pose; see the class docstring."""
+        if threading.get_ident() != self._owner:
+            self._check_thread()
         t0 = time.perf_counter()
-        A, b = self.required_wrench(X, w_ext, A)
-        return self._solve_Ab(A, b, X, t0)
+        A, b = self._wrench(X, w_ext, A)
+        return self.backend.solve(A, b, X, t0)
 
-    def _solve_Ab(self, A, b, X, t0: float) -> TensionResult:
-        if self.solver == "polygon":
-            st, t, mg, msg = polygon.solve_batch(
-                self.spec, A[None], b[None], None if X is None else np.asarray(X)[None]
-            )
-            t_ = t[0]
-            res = float(np.abs(A @ t_ - b).max())
-            dt = time.perf_counter() - t0
-            return TensionResult(Status(st[0]), t_, res, float(mg[0]), 0, dt, "polygon", msg[0])
-        kind, x, y, iters, extra = self._backend.solve(A, b)
-        out = None
-        if kind in ("solved", "max_iter") and x is not None and finite(x):
-            kkt = self._backend.kkt if self.solver == "osqp" else None
-            out = verified(self.spec, A, b, x, y, kkt)
-        if out is not None:
-            t, res, mg = out
-            dt = time.perf_counter() - t0
-            return TensionResult(Status.SOLVED, t, res, mg, iters, dt, self.solver)
-        return self._unsolved(A, b, X, kind, iters, extra, t0)
-
-    def _unsolved(self, A, b, X, kind, iters, extra, t0) -> TensionResult:
-        """Result for a pose the backend did not solve (or whose answer failed the checks)."""
-        direction = extra if (kind == "infeasible" and self.solver == "osqp") else None
-        st, t, msg, mg = diagnose(self.spec, A, b, X, direction)
-        if st == Status.INFEASIBLE and kind == "max_iter":
-            msg = f"(OSQP reached its iteration limit) {msg}"
-        if st != Status.SOLVED and st != Status.INFEASIBLE:
-            if kind == "error":
-                st = Status.SOLVER_ERROR
-                msg = f"{self.solver} failed at {pose_text(X)}: {extra or msg}"
-            elif kind == "max_iter":
-                st = Status.MAX_ITER
-                msg = f"{self.solver} reached its iteration limit at {pose_text(X)}: {msg}"
-        res = float(np.abs(A @ t - b).max())
-        dt = time.perf_counter() - t0
-        return TensionResult(st, t, res, float(mg), iters, dt, self.solver, msg)
+    def solve_many(self, P, w_ext=None, A=None, progress: bool = False) -> TensionBatch:
+        """Tensions for N poses (see :func:`distribute_many`), on this solver (OSQP's warm
+        start carries on from the previous call)."""
+        if threading.get_ident() != self._owner:
+            self._check_thread()
+        spec = self.spec
+        P = _poses("poses", P)
+        N = P.shape[0]
+        w = np.zeros(6) if w_ext is None else wrench("w_ext", w_ext, N)
+        w = np.broadcast_to(w, (N, 6))
+        if A is None:
+            A, wg = self._data.many(P)
+        else:
+            A = structure("A", A, spec.n, N)
+            wg = self._data.many(P)[1] if spec.include_gravity else None
+        b = -w if not spec.include_gravity else -(wg + w)
+        return self.backend.solve_many(A, b, P, progress)
 
 
 def _raise_for(res: TensionResult) -> None:
@@ -140,6 +152,44 @@ def _raise_for(res: TensionResult) -> None:
         raise InfeasibleError(f"tension distribution infeasible: {res.message}")
     if res.status != Status.SOLVED:
         raise SolverError(f"tension distribution failed ({res.status.value}): {res.message}")
+
+
+def _option_key(a):
+    """Hashable key of an array option: None, or (shape, bytes) of it as float64."""
+    if a is None:
+        return None
+    a = np.asarray(a, dtype=float)
+    return a.shape, a.tobytes()
+
+
+def cached_solver(
+    robot, solver="osqp", W=None, t_ref=None, t_min=None, t_max=None, include_gravity=True
+) -> TensionSolver:
+    """The calling thread's :class:`TensionSolver` of ``robot`` for these options.
+
+    Kept by the robot per thread (:meth:`Robot.per_thread <wdpss_opt.model.Robot.per_thread>`),
+    keyed by the solver name, ``include_gravity`` and the values (shape and bytes) of ``W``,
+    ``t_ref``, ``t_min``, ``t_max``; at most :data:`SOLVER_CACHE_SIZE` per thread (least
+    recently used dropped). The solver keeps its warm start from call to call.
+    """
+    key = (
+        solver,
+        bool(include_gravity),
+        _option_key(W),
+        _option_key(t_ref),
+        _option_key(t_min),
+        _option_key(t_max),
+    )
+    cache = robot.per_thread("tension.solvers", OrderedDict)
+    ts = cache.get(key)
+    if ts is None:
+        ts = TensionSolver(robot, solver, W, t_ref, t_min, t_max, include_gravity)
+        cache[key] = ts
+        if len(cache) > SOLVER_CACHE_SIZE:
+            cache.popitem(last=False)
+    elif len(cache) > 1:
+        cache.move_to_end(key)
+    return ts
 
 
 def distribute(
@@ -161,10 +211,16 @@ def distribute(
     Solves ``A(X) t + w_grav(X) + w_ext = 0``, ``t_min <= t <= t_max`` closest to ``t_ref`` in
     the ``W`` metric (see :mod:`wdpss_opt.tension`). ``raise_on_infeasible=True`` raises
     :class:`~wdpss_opt.errors.InfeasibleError` (or :class:`~wdpss_opt.errors.SolverError`)
-    instead of returning an unsolved result. For many poses prefer :func:`distribute_many` or a
-    :class:`TensionSolver`.
+    instead of returning an unsolved result.
+
+    Calls reuse the calling thread's solver for these options (:func:`cached_solver`), so one
+    call per pose costs about what :meth:`TensionSolver.solve` does; with OSQP each call is
+    warm-started from the previous one in the same thread (answers are verified optima either
+    way: only digits below the certificate's bound, 1e-8 of the limits' span, may depend on
+    that history). Safe when threads share ``robot``. For many poses prefer
+    :func:`distribute_many`.
     """
-    ts = TensionSolver(robot, solver, W, t_ref, t_min, t_max, include_gravity)
+    ts = cached_solver(robot, solver, W, t_ref, t_min, t_max, include_gravity)
     res = ts.solve(X, w_ext=w_ext, A=A)
     if raise_on_infeasible and not res.ok:
         _raise_for(res)
@@ -189,56 +245,13 @@ def distribute_many(
 ) -> TensionBatch:
     """Tensions for N poses (N, 6) and wrenches ``w_ext`` (6,) or (N, 6).
 
-    ``solver="osqp"`` warm-starts along the sequence; ``"polygon"`` is vectorised over all poses;
-    qpsolvers backends solve pose by pose. ``A`` (N, 6, n) may be given. ``progress`` shows a
-    tqdm bar for per-pose solvers.
+    ``solver="osqp"`` warm-starts along the sequence (a new instance per call, so the answer
+    does not depend on earlier calls); ``"polygon"`` is vectorised over all poses; qpsolvers
+    backends solve pose by pose. ``A`` (N, 6, n) may be given. ``progress`` shows a tqdm bar
+    for per-pose solvers. Safe when threads share ``robot``.
     """
-    P = _poses("poses", poses)
-    N = P.shape[0]
     ts = TensionSolver(robot, solver, W, t_ref, t_min, t_max, include_gravity, warm_start)
-    spec = ts.spec
-    w = np.zeros(6) if w_ext is None else wrench("w_ext", w_ext, N)
-    w = np.broadcast_to(w, (N, 6))
-    if A is None:
-        A, wg = ts._data.many(P)
-    else:
-        A = structure("A", A, spec.n, N)
-        wg = ts._data.many(P)[1] if spec.include_gravity else None
-    b = -w if not spec.include_gravity else -(wg + w)
-    if solver == "polygon":
-        t0 = time.perf_counter()
-        st, t, mg, msgs = polygon.solve_batch(spec, A, b, P)
-        dt = (time.perf_counter() - t0) / max(N, 1)
-        resid = np.max(np.abs(np.einsum("kij,kj->ki", A, t) - b), axis=1)
-        zeros = np.zeros(N, dtype=int)
-        batch = TensionBatch(st, t, resid, mg, zeros, np.full(N, dt), "polygon", tuple(msgs))
-    else:
-        batch = _loop(ts, A, b, P, progress)
+    batch = ts.solve_many(poses, w_ext, A, progress)
     if raise_on_infeasible and not batch.ok.all():
         _raise_for(batch.result(int(np.argmin(batch.ok))))
     return batch
-
-
-def _loop(ts: TensionSolver, A, b, P, progress: bool) -> TensionBatch:
-    N, n = A.shape[0], A.shape[2]
-    status = np.empty(N, dtype=object)
-    t = np.empty((N, n))
-    res_, mg, it, dt = np.empty(N), np.empty(N), np.empty(N, dtype=int), np.empty(N)
-    msgs: list[str] = []
-    rng: Sequence[int] | object = range(N)
-    if progress:
-        from tqdm import tqdm
-
-        rng = tqdm(rng, desc=f"tensions ({ts.solver})", unit="pose")
-    for k in rng:
-        r = ts._solve_Ab(A[k], b[k], P[k], time.perf_counter())
-        status[k] = r.status.value
-        t[k], res_[k], mg[k], it[k], dt[k] = (
-            r.tensions,
-            r.residual,
-            r.margin,
-            r.iterations,
-            r.solve_time,
-        )
-        msgs.append(r.message)
-    return TensionBatch(status.astype(str), t, res_, mg, it, dt, ts.solver, tuple(msgs))

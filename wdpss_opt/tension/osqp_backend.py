@@ -8,13 +8,15 @@ Per pose the backend talks to OSQP's compiled solver object directly (``update_d
 ``update_data_mat``, ``solve``, ``info``, ``solution``) instead of ``osqp.OSQP.update`` /
 ``solve``: those wrappers clip the bounds, fill a derivative cache and copy every info field
 into a namespace, about 15 us per pose, for nothing this solver uses. If an OSQP version does
-not expose that object, the public wrapper is used.
+not expose that object, or with ``fast_path=False`` (``TensionSolver(..., osqp_fast_path=False)``),
+the public wrapper is used.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .backend import Attempt, Backend, Outcome
 from .check import kkt_system
 from .problem import Spec
 
@@ -39,15 +41,29 @@ on every matrix update costs more than it saves (measured: 7-11 us against 3.5 u
 same iteration counts)."""
 
 
-class OsqpBackend:
-    """The tension QP on one OSQP instance; ``solve(A, b)`` per pose."""
+class OsqpBackend(Backend):
+    """The tension QP on one OSQP instance; :meth:`attempt` per pose.
+
+    Options: ``warm_start`` (start each solve from the previous pose's answer), ``settings``
+    (override :data:`DEFAULT_SETTINGS`), ``fast_path`` (True: talk to OSQP's compiled solver
+    object; False: only the public ``osqp.OSQP`` wrapper). Owns OSQP's workspace: one thread.
+    """
 
     name = "osqp"
+    label = "OSQP"
+    options = frozenset({"warm_start", "settings", "fast_path"})
 
-    def __init__(self, spec: Spec, warm_start: bool = True, settings: dict | None = None):
+    def __init__(
+        self,
+        spec: Spec,
+        warm_start: bool = True,
+        settings: dict | None = None,
+        fast_path: bool = True,
+    ):
         import scipy.sparse as sp
 
-        self.spec = spec
+        super().__init__(spec)
+        self.fast_path_requested = bool(fast_path)
         n = spec.n
         self.settings = dict(DEFAULT_SETTINGS, **(settings or {}))
         self.settings["warm_starting"] = bool(warm_start)
@@ -76,8 +92,14 @@ class OsqpBackend:
         self._osqp.setup(self._P, self.spec.q, C, self._l.copy(), self._u.copy(), **self.settings)
         ext = getattr(self._osqp, "_solver", None)
         ok = all(hasattr(ext, k) for k in ("update_data_vec", "update_data_mat", "solution"))
-        self._ext = ext if ok else None
+        self._ext = ext if (ok and self.fast_path_requested) else None
         self._S = osqp.SolverStatus
+
+    @property
+    def fast_path(self) -> bool:
+        """True when the current OSQP instance is driven through its compiled solver object
+        (False before the first solve, after :meth:`reset`, or with ``fast_path=False``)."""
+        return self._ext is not None
 
     @property
     def kkt(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -88,12 +110,10 @@ class OsqpBackend:
         """Drop the instance: the next solve sets OSQP up anew (a cold start)."""
         self._osqp = self._ext = None
 
-    def solve(self, A: np.ndarray, b: np.ndarray):
-        """(kind, t, y, iterations, extra), kind in solved | infeasible | max_iter | error.
-
-        ``y``: the multipliers of ``[A; I]`` (solved); ``extra``: for infeasible, the wrench
-        part of OSQP's primal infeasibility certificate turned into a direction.
-        """
+    def attempt(self, A: np.ndarray, b: np.ndarray) -> Attempt:
+        """One pose: SOLVED (with the multipliers ``y`` of ``[A; I]`` and :attr:`kkt`),
+        INFEASIBLE (``direction``: the wrench part of OSQP's primal infeasibility certificate
+        turned into a direction), MAX_ITER (the last iterate) or ERROR."""
         n = self.spec.n
         self._Ax_view[:, :6] = A.T
         self._l[:6] = b
@@ -123,12 +143,12 @@ class OsqpBackend:
         iters = info.iter
         S = self._S
         if sv == S.OSQP_SOLVED or sv == S.OSQP_SOLVED_INACCURATE:
-            return "solved", sol.x, sol.y, iters, None
+            return Attempt(Outcome.SOLVED, sol.x, sol.y, iters, None, "", self._kkt)
         if sv == S.OSQP_PRIMAL_INFEASIBLE or sv == S.OSQP_PRIMAL_INFEASIBLE_INACCURATE:
             cert = np.asarray(sol.prim_inf_cert, dtype=float)
             self.reset()  # an infeasible solve leaves poor iterates for the next warm start
-            return "infeasible", None, None, iters, -cert[:6]
+            return Attempt(Outcome.INFEASIBLE, iterations=iters, direction=-cert[:6])
         if sv == S.OSQP_MAX_ITER_REACHED:
-            return "max_iter", np.asarray(sol.x, dtype=float), None, iters, None
+            return Attempt(Outcome.MAX_ITER, np.asarray(sol.x, dtype=float), None, iters)
         self.reset()
-        return "error", None, None, iters, None
+        return Attempt(Outcome.ERROR, iterations=iters)

@@ -9,13 +9,16 @@ multipliers are non-negative.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..errors import InputError
+from .backend import Backend
 from .check import margin, polish_active_set
 from .infeasible import diagnose, pose_text
 from .problem import Spec
-from .result import RESIDUAL_TOL, Status
+from .result import RESIDUAL_TOL, Status, TensionBatch, TensionResult
 
 
 def _cholesky_rows(A: np.ndarray, b: np.ndarray, tref: np.ndarray):
@@ -261,3 +264,34 @@ def solve_batch(spec: Spec, A: np.ndarray, b: np.ndarray, poses):
         st, tk, msg, mk = diagnose(spec, A[k], b[k], X)
         status[k], tensions[k], messages[k], mg[k] = st.value, tk, msg, mk
     return status.astype(str), tensions, mg, messages
+
+
+class PolygonBackend(Backend):
+    """The exact polygon method as a backend: :meth:`solve` and :meth:`solve_many` go through
+    :func:`solve_batch` (vectorised over the poses, checks included). No state between poses.
+    Needs 8 wires (redundancy 2)."""
+
+    name = "polygon"
+
+    def __init__(self, spec: Spec):
+        if spec.n != 8:
+            raise InputError(f"solver 'polygon' needs redundancy 2 (8 wires), the rig has {spec.n}")
+        super().__init__(spec)
+
+    def solve(self, A: np.ndarray, b: np.ndarray, X, t0: float) -> TensionResult:
+        st, t, mg, msg = solve_batch(
+            self.spec, A[None], b[None], None if X is None else np.asarray(X)[None]
+        )
+        t_ = t[0]
+        res = float(np.abs(A @ t_ - b).max())
+        dt = time.perf_counter() - t0
+        return TensionResult(Status(st[0]), t_, res, float(mg[0]), 0, dt, self.name, msg[0])
+
+    def solve_many(self, A: np.ndarray, b: np.ndarray, P, progress: bool = False) -> TensionBatch:
+        N = A.shape[0]
+        t0 = time.perf_counter()
+        st, t, mg, msgs = solve_batch(self.spec, A, b, P)
+        dt = (time.perf_counter() - t0) / max(N, 1)
+        resid = np.max(np.abs(np.einsum("kij,kj->ki", A, t) - b), axis=1)
+        zeros = np.zeros(N, dtype=int)
+        return TensionBatch(st, t, resid, mg, zeros, np.full(N, dt), self.name, tuple(msgs))

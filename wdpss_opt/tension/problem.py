@@ -1,15 +1,21 @@
 """The QP of a tension distribution: validated options (:class:`Spec`), input checks, and the
-structure matrix and gravity wrench per pose (:func:`pose_data`)."""
+structure matrix and gravity wrench per pose (:func:`pose_data`).
+
+State: the CasADi Function of A and gravity (and its maps) is built once per robot and kept by
+the robot (:meth:`Robot.derived <wdpss_opt.model.Robot.derived>`); the evaluation buffers
+belong to one thread (:func:`pose_evaluator`, kept with :meth:`Robot.per_thread
+<wdpss_opt.model.Robot.per_thread>`). Nothing is cached at module level.
+"""
 
 from __future__ import annotations
 
-import weakref
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, SharedStateError
 
 
 @dataclass(frozen=True)
@@ -55,7 +61,7 @@ def _vec(name: str, value, n: int) -> np.ndarray:
         raise InputError(f"{name}: expected a scalar or shape ({n},), got shape {a.shape}")
     if not finite(a):
         raise InputError(f"{name}: contains NaN or inf")
-    return a
+    return a.copy()  # the Spec owns its arrays (a caller may change theirs later)
 
 
 def _weights(W, n: int) -> tuple[np.ndarray, bool]:
@@ -166,32 +172,64 @@ def structure(name: str, A, n: int, N: int | None = None) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- pose data
-class _PoseData:
-    """``(A, w_grav)`` of one robot through CasADi's zero-copy buffers (one pose or a map)."""
+def _data_function(robot) -> ca.Function:
+    """``X -> (A flattened column-major, w_grav)``, built once per robot (robot.derived)."""
 
-    def __init__(self, robot):
+    def build():
         X = ca.SX.sym("X", 6)
         A = robot.functions["structure_matrix"](X)
         wg = robot.functions["gravity_wrench"](X)
-        self.f = ca.Function("tension_data", [X], [ca.reshape(A, -1, 1), wg], ["X"], ["A", "wg"])
+        return ca.Function("tension_data", [X], [ca.reshape(A, -1, 1), wg], ["X"], ["A", "wg"])
+
+    return robot.derived("tension.data", build)
+
+
+def _data_map(robot, N: int) -> ca.Function:
+    """:func:`_data_function` mapped over N poses, built once per (robot, N)."""
+    return robot.derived(("tension.data_map", N), lambda: _data_function(robot).map(N, "serial"))
+
+
+class PoseData:
+    """``(A, w_grav)`` of one robot through CasADi's zero-copy buffers (one pose or N poses).
+
+    Owns evaluation buffers, so it belongs to the thread that created it: using it from another
+    thread raises :class:`~wdpss_opt.errors.SharedStateError`. Get the calling thread's one
+    with :func:`pose_evaluator`.
+    """
+
+    def __init__(self, robot):
+        self._owner = threading.get_ident()
+        self.robot = robot
         self.n = n = robot.n_wires
         self._x, self._A, self._wg = np.zeros(6), np.zeros(6 * n), np.zeros(6)
-        self._buf, self._trigger = self.f.buffer()  # kept: the buffer holds these arrays
+        self._buf, self._trigger = _data_function(robot).buffer()  # holds these arrays
         self._buf.set_arg(0, memoryview(self._x))
         self._buf.set_res(0, memoryview(self._A))
         self._buf.set_res(1, memoryview(self._wg))
-        self._maps: dict[int, tuple] = {}
+        self._maps: dict[int, tuple] = {}  # this thread's buffers of the mapped Functions
+
+    def _check_thread(self) -> None:
+        raise SharedStateError(
+            "tension PoseData belongs to the thread that created it and must not be shared "
+            "between threads: use pose_evaluator(robot) in each thread"
+        )
 
     def one(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A (6, n) and w_grav (6,) at one pose (fresh arrays)."""
+        if threading.get_ident() != self._owner:
+            self._check_thread()
         self._x[:] = X
         self._trigger()
         return self._A.reshape(self.n, 6).T.copy(), self._wg.copy()
 
     def many(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A (N, 6, n) and w_grav (N, 6) at N poses (fresh arrays)."""
+        if threading.get_ident() != self._owner:
+            self._check_thread()
         N, n = P.shape[0], self.n
         entry = self._maps.get(N)
         if entry is None:
-            entry = self._maps[N] = self.f.map(N, "serial").buffer()
+            entry = self._maps[N] = _data_map(self.robot, N).buffer()
         buf, trigger = entry
         x = np.ascontiguousarray(P)
         A, wg = np.empty((N, n, 6)), np.empty((N, 6))
@@ -202,20 +240,16 @@ class _PoseData:
         return A.transpose(0, 2, 1).copy(), wg
 
 
-_DATA: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def pose_evaluator(robot) -> _PoseData:
-    """The robot's cached evaluator of A and gravity (``.one(X)``, ``.many(P)``; not thread-safe:
-    ``.one`` reuses its buffers)."""
-    entry = _DATA.get(robot)
-    if entry is None:
-        entry = _DATA[robot] = _PoseData(robot)
-    return entry
+def pose_evaluator(robot) -> PoseData:
+    """The calling thread's :class:`PoseData` of ``robot`` (``.one(X)``, ``.many(P)``), kept by
+    the robot per thread (:meth:`Robot.per_thread <wdpss_opt.model.Robot.per_thread>`)."""
+    return robot.per_thread("tension.pose_data", lambda: PoseData(robot))
 
 
 def pose_data(robot, X) -> tuple[np.ndarray, np.ndarray]:
-    """Structure matrix and gravity wrench: (6, n), (6,) for one pose; (N, 6, n), (N, 6) for N."""
+    """Structure matrix and gravity wrench: (6, n), (6,) for one pose; (N, 6, n), (N, 6) for N.
+
+    Safe when threads share ``robot`` (each thread evaluates with its own buffers)."""
     if np.ndim(X) == 1:
         return pose_evaluator(robot).one(pose("X", X))
     return pose_evaluator(robot).many(poses("X", X))

@@ -6,29 +6,30 @@ import warnings
 
 import numpy as np
 
-from ..errors import InputError
+from .backend import Attempt, Backend, Outcome
 from .problem import Spec
 
 
-class QpsolversBackend:
-    """The tension QP through ``qpsolvers.solve_problem`` (dense or sparse as the solver wants)."""
+class QpsolversBackend(Backend):
+    """The tension QP through ``qpsolvers.solve_problem`` (dense or sparse as the solver wants).
+
+    One class for every qpsolvers backend: the instance's :attr:`name` is the qpsolvers solver.
+    No state between poses.
+    """
 
     def __init__(self, spec: Spec, name: str):
         import qpsolvers
         import scipy.sparse as sp
 
-        self.spec = spec
-        self.name = name
+        super().__init__(spec)
+        self.name = name  # per instance: the qpsolvers solver
         self._sparse = name not in qpsolvers.dense_solvers
         self._P = sp.csc_matrix(spec.W) if self._sparse else spec.W
 
-    def reset(self) -> None:
-        pass
-
-    def solve(self, A: np.ndarray, b: np.ndarray):
-        """(kind, t, y, iterations, extra): see :meth:`OsqpBackend.solve`; ``y`` from the
-        solver's equality and box multipliers where it gives both, kind "infeasible?" when the
-        solver found nothing (the caller diagnoses), extra the error text on "error"."""
+    def attempt(self, A: np.ndarray, b: np.ndarray) -> Attempt:
+        """SOLVED (``y`` from the solver's equality and box multipliers where it gives both),
+        NOT_FOUND when the solver found nothing (the caller diagnoses), ERROR with the text of
+        the solver's exception."""
         import qpsolvers
 
         s = self.spec
@@ -42,14 +43,14 @@ class QpsolversBackend:
                 warnings.simplefilter("ignore")
                 sol = qpsolvers.solve_problem(prob, solver=self.name)
         except Exception as exc:  # a backend's own exception must not escape raw
-            return "error", None, None, 0, f"{type(exc).__name__}: {exc}"
+            return Attempt(Outcome.ERROR, message=f"{type(exc).__name__}: {exc}")
         iters = _iterations(sol.extras)
         if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
             y = None
             if sol.y is not None and sol.z_box is not None:
                 y = np.concatenate([np.ravel(sol.y), np.ravel(sol.z_box)])
-            return "solved", np.asarray(sol.x, dtype=float), y, iters, None
-        return "infeasible?", None, None, iters, None
+            return Attempt(Outcome.SOLVED, np.asarray(sol.x, dtype=float), y, iters)
+        return Attempt(Outcome.NOT_FOUND, iterations=iters)
 
 
 def _iterations(extras: dict) -> int:
@@ -64,15 +65,3 @@ def _iterations(extras: dict) -> int:
         if info is not None and hasattr(info, key):
             return int(getattr(info, key))
     return 0
-
-
-def check_solver(name: str) -> str:
-    """``name`` if it is "osqp", "polygon" or an installed qpsolvers backend, else InputError."""
-    import qpsolvers
-
-    if not isinstance(name, str):
-        raise InputError(f"solver: expected a name, got {name!r}")
-    valid = ["osqp", "polygon"] + [s for s in qpsolvers.available_solvers if s != "osqp"]
-    if name not in valid:
-        raise InputError(f"solver: unknown solver {name!r} (valid: {', '.join(valid)})")
-    return name
