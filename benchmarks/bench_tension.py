@@ -17,12 +17,20 @@ OSQP rows, all through :class:`wdpss_opt.tension.TensionSolver` (checks included
 The issue's aim "OSQP warm at least 2x faster than OSQP cold" is judged on warm against cold
 (reuse against no reuse).
 
+One call per pose (issue 10): ``distribute(robot, X, w_ext)`` per pose (A(X) and gravity inside,
+the calling thread's cached solver) against quadprog through ``qpsolvers.solve_qp`` per pose,
+once with precomputed A and b (the baseline row) and once computing them per pose with the
+robot's wrappers (``robot.structure_matrix``, ``robot.gravity_wrench``: the same inputs as
+``distribute``). The aim's ratio is measured interleaved (the two alternate, min of the
+repeats), so that load from other jobs hits both alike.
+
     python -m benchmarks.bench_tension [--quick]
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +39,7 @@ from benchmarks.common import machine, scaled, timeit
 from benchmarks.suite import table
 from wdpss_opt import loads
 from wdpss_opt.model import Robot
-from wdpss_opt.tension import TensionSolver, distribute_many, make_spec, pose_data
+from wdpss_opt.tension import TensionSolver, distribute, distribute_many, make_spec, pose_data
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = ROOT / "problems" / "wdpss8_paper.toml"
@@ -40,6 +48,8 @@ WARM = "OSQP warm (one instance, matrix updates, warm start)"
 SAME = "OSQP, same instance, no warm start"
 COLD = "OSQP cold (new solver set up per pose, as a per-pose QP toolbox does)"
 POLYGON = "polygon, batched (exact, with checks)"
+DISTRIBUTE = "distribute(robot, X, w_ext), one call per pose (A(X), gravity inside)"
+QUADPROG_X = "quadprog, qpsolvers.solve_qp per pose, A(X) and gravity per pose"
 
 
 def sweep(robot: Robot, N: int) -> np.ndarray:
@@ -85,12 +95,46 @@ def _raw_qpsolvers(name: str, spec, A, b) -> np.ndarray:
     return np.array(solve)
 
 
+def _distribute(robot, P, w_aero) -> np.ndarray:
+    """``distribute`` once per pose (the calling thread's cached OSQP solver); tensions."""
+    return np.array([distribute(robot, P[k], w_aero[k]).tensions for k in range(P.shape[0])])
+
+
+def _quadprog_from_poses(robot, spec, P, w_aero) -> np.ndarray:
+    """quadprog through ``qpsolvers.solve_qp`` per pose, A(X) and gravity per pose from the
+    robot's wrappers (the inputs ``distribute`` gets)."""
+    import qpsolvers
+
+    q = -spec.W @ spec.t_ref
+    out = []
+    for k in range(P.shape[0]):
+        A = robot.structure_matrix(P[k])
+        b = -(robot.gravity_wrench(P[k]) + w_aero[k])
+        out.append(
+            qpsolvers.solve_qp(spec.W, q, A=A, b=b, lb=spec.t_min, ub=spec.t_max, solver="quadprog")
+        )
+    return np.array(out)
+
+
+def _interleaved(fns: dict, repeats: int) -> dict:
+    """Seconds per run of each function, min over repeats, the functions alternating."""
+    best = {k: float("inf") for k in fns}
+    for f in fns.values():
+        f()
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return best
+
+
 def _osqp_stats(solver: TensionSolver, A, w) -> tuple[float, float]:
     """Mean ADMM iterations and OSQP's own run time (us, update + solve + polish) per pose."""
     it = rt = 0.0
     for k in range(A.shape[0]):
         it += solver.solve(None, w_ext=w[k], A=A[k]).iterations
-        rt += solver._backend.last_run_time
+        rt += solver.backend.last_run_time
     return it / A.shape[0], rt / A.shape[0] * 1e6
 
 
@@ -139,6 +183,10 @@ def run(quick: bool = False) -> dict:
         "OSQP warm, solve(X, w_ext) with A(X) and gravity": lambda: [
             with_A.solve(Pn[k], w_aero[k]) for k in range(N)
         ],
+        DISTRIBUTE: lambda: tensions.__setitem__(DISTRIBUTE, _distribute(robot, Pn, w_aero)),
+        QUADPROG_X: lambda: tensions.__setitem__(
+            QUADPROG_X, _quadprog_from_poses(robot, spec, Pn, w_aero)
+        ),
         BASELINE: lambda: tensions.__setitem__(BASELINE, _raw_qpsolvers("quadprog", spec, A, -w)),
         "daqp, qpsolvers.solve_qp per pose": lambda: tensions.__setitem__(
             "daqp raw", _raw_qpsolvers("daqp", spec, A, -w)
@@ -149,7 +197,7 @@ def run(quick: bool = False) -> dict:
         ),
         "A(X) and gravity, batched (CasADi map)": lambda: pose_data(robot, Pn),
     }
-    slow = {COLD, BASELINE, "quadprog in TensionSolver (checks included)"}
+    slow = {COLD, BASELINE, QUADPROG_X, DISTRIBUTE, "quadprog in TensionSolver (checks included)"}
     slow.add("osqp, qpsolvers.solve_qp per pose")
     rows = {
         name: scaled(timeit(fn, 1 if (quick and name in slow) else repeats), N / 1e6)
@@ -165,6 +213,20 @@ def run(quick: bool = False) -> dict:
     it_w, rt_w = _osqp_stats(TensionSolver(robot, include_gravity=False), A, w)
     it_s, rt_s = _osqp_stats(TensionSolver(robot, include_gravity=False, warm_start=False), A, w)
     m = {k: v["median"] for k, v in rows.items()}
+    n_il = min(N, 2_000)
+    il = _interleaved(
+        {
+            "distribute": lambda: _distribute(robot, Pn[:n_il], w_aero[:n_il]),
+            "quadprog": lambda: _raw_qpsolvers("quadprog", spec, A[:n_il], -w[:n_il]),
+            "quadprog_from_poses": lambda: _quadprog_from_poses(
+                robot, spec, Pn[:n_il], w_aero[:n_il]
+            ),
+        },
+        3 if quick else 5,
+    )
+    il_us = {k: v / n_il * 1e6 for k, v in il.items()}
+    r_pre = il_us["quadprog"] / il_us["distribute"]
+    r_x = il_us["quadprog_from_poses"] / il_us["distribute"]
     fastest = min((k for k in m if not k.startswith("A(X)")), key=m.get)
     return {
         "name": "tension",
@@ -184,6 +246,18 @@ def run(quick: bool = False) -> dict:
                 "value": m[fastest],
                 "met": bool(m[fastest] <= 5.0),
             },
+            "distribute() one call per pose at least as fast as quadprog per pose "
+            "(qpsolvers, precomputed A and b; interleaved)": {
+                "target": 1.0,
+                "value": r_pre,
+                "met": bool(r_pre >= 1.0),
+            },
+            "distribute() one call per pose at least as fast as quadprog per pose "
+            "(qpsolvers, A(X) and gravity per pose; interleaved)": {
+                "target": 1.0,
+                "value": r_x,
+                "met": bool(r_x >= 1.0),
+            },
             "TensionSolver.solve, OSQP warm, <= 40 us per pose": {
                 "target": 40.0,
                 "value": m[WARM],
@@ -201,6 +275,8 @@ def run(quick: bool = False) -> dict:
             "osqp_warm_own_run_time_us": rt_w,
             "osqp_no_warm_own_run_time_us": rt_s,
             "max_abs_diff_vs_polygon_N": agree,
+            "interleaved_us_per_pose": il_us,
+            "interleaved_poses": n_il,
         },
     }
 
@@ -214,6 +290,14 @@ def main(argv: list[str]) -> None:
         f"{e['osqp_no_warm_mean_iterations']:.1f}, OSQP's own run time "
         f"{e['osqp_warm_own_run_time_us']:.1f} / {e['osqp_no_warm_own_run_time_us']:.1f} us; "
         f"max |t - t_polygon| {max(e['max_abs_diff_vs_polygon_N'].values()):.1e} N"
+    )
+    il = e["interleaved_us_per_pose"]
+    print(
+        f"interleaved ({e['interleaved_poses']} poses, min of repeats): distribute "
+        f"{il['distribute']:.1f} us, quadprog (precomputed A, b) {il['quadprog']:.1f} us "
+        f"(ratio {il['quadprog'] / il['distribute']:.2f}), quadprog with A(X) per pose "
+        f"{il['quadprog_from_poses']:.1f} us (ratio "
+        f"{il['quadprog_from_poses'] / il['distribute']:.2f})"
     )
 
 

@@ -509,3 +509,48 @@ def test_polygon_null_spaces_against_svd(robot):
         t_ls = tref + np.linalg.lstsq(A[k], b[k] - A[k] @ tref, rcond=None)[0]
         np.testing.assert_allclose(tp[:, k], t_ls, atol=1e-7 * (1 + np.abs(t_ls).max()))
     assert not full[4] and full[5:].all()
+
+
+def test_backend_registry_and_options(robot, literal):
+    """Names resolve to backends, unknown names and foreign options fail at once, and every
+    backend answers one pose with the polygon optimum."""
+    names = T.backend_names()
+    assert names[:2] == ["osqp", "polygon"] and "quadprog" in names
+    with pytest.raises(T.UnknownSolverError, match="valid: osqp, polygon, ") as err:
+        T.TensionSolver(robot, solver="quadprogg")
+    assert err.value.valid == names
+    with pytest.raises(InputError, match="options of solver 'osqp'"):
+        T.TensionSolver(robot, solver="quadprog", osqp_settings={"polishing": False})
+    with pytest.raises(InputError, match="options of solver 'osqp'"):
+        T.TensionSolver(robot, solver="polygon", osqp_fast_path=False)
+    assert T.default_solver(robot) == "polygon"
+    seven = Robot(robot.geometry.select_wires(range(7)))
+    assert T.default_solver(seven) == "osqp"
+    with pytest.raises(InputError, match="redundancy 2"):
+        T.TensionSolver(seven, solver="polygon")
+    X = robot.home.copy()
+    X[3:] = np.deg2rad([10.0, -20.0, 15.0])
+    ref = T.distribute(robot, X, solver="polygon")
+    for name in ("osqp", "polygon", "quadprog", "daqp"):
+        s = T.TensionSolver(robot, solver=name)
+        assert isinstance(s.backend, T.Backend) and s.backend.name == name
+        r = s.solve(X)
+        assert r.ok and r.solver == name
+        np.testing.assert_allclose(r.tensions, ref.tensions, rtol=0, atol=1e-8)
+
+
+def test_distribute_reuses_a_solver_per_options(robot):
+    """One solver per (options, thread): the same object for the same options (arrays by
+    value), another for other options; its answers equal a fresh solver's optimum."""
+    s1 = T.cached_solver(robot)
+    assert T.cached_solver(robot) is s1
+    lo = np.full(8, 2.0)
+    s2 = T.cached_solver(robot, t_min=lo)
+    assert s2 is not s1 and T.cached_solver(robot, t_min=lo.copy()) is s2
+    lo[0] = 3.0  # the caller's array changes: the cached spec must not
+    assert s2.spec.t_min[0] == 2.0 and T.cached_solver(robot, t_min=lo) is not s2
+    P, w = _sweep_data(robot, 60)
+    ref = T.distribute_many(robot, P, w, solver="polygon", t_min=2.0)
+    got = np.array([T.distribute(robot, P[k], w[k], t_min=2.0).tensions for k in range(60)])
+    assert ref.ok.all()
+    assert np.abs(got - ref.tensions).max() <= 1e-8

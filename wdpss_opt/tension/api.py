@@ -100,6 +100,9 @@ class TensionSolver:
 
     def _wrench(self, X, w_ext, A) -> tuple[np.ndarray, np.ndarray]:
         spec = self.spec
+        if A is None and X is not None and w_ext is not None and spec.include_gravity:
+            # the common case, with one temporary less: b = -(w_grav + w_ext)
+            return self._data.one_b(pose("X", X), wrench("w_ext", w_ext, None))
         if X is None:
             if A is None or spec.include_gravity:
                 raise InputError(
@@ -172,14 +175,17 @@ def cached_solver(
     ``t_ref``, ``t_min``, ``t_max``; at most :data:`SOLVER_CACHE_SIZE` per thread (least
     recently used dropped). The solver keeps its warm start from call to call.
     """
-    key = (
-        solver,
-        bool(include_gravity),
-        _option_key(W),
-        _option_key(t_ref),
-        _option_key(t_min),
-        _option_key(t_max),
-    )
+    if W is None and t_ref is None and t_min is None and t_max is None:
+        key: tuple = (solver, bool(include_gravity))
+    else:
+        key = (
+            solver,
+            bool(include_gravity),
+            _option_key(W),
+            _option_key(t_ref),
+            _option_key(t_min),
+            _option_key(t_max),
+        )
     cache = robot.per_thread("tension.solvers", OrderedDict)
     ts = cache.get(key)
     if ts is None:

@@ -43,10 +43,11 @@ class Outcome(enum.Enum):
     """The solver failed (``message`` says why)."""
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Attempt:
     """One backend solve, before verification (replaces the old ``(kind, x, y, iters, extra)``
-    tuples).
+    tuples). Not frozen (a frozen dataclass costs ~1 us more per pose to build); treat it as
+    read-only.
 
     Attributes:
         outcome: :class:`Outcome`.

@@ -61,7 +61,7 @@ def certify(spec: Spec, K, k_lo, k_hi, x, y):
     n = spec.n
     yb = y[6:]
     # wires with a bound multiplier onto that bound (sign(yb) 1e300 pushes past it), all clipped
-    t = (x + np.sign(yb) * 1e300).clip(spec.t_min, spec.t_max)
+    t = np.minimum(np.maximum(x + np.sign(yb) * 1e300, spec.t_min), spec.t_max)  # a clip
     d = (t - x).tolist()
     if max(d) > spec.bound_tol or min(d) < -spec.bound_tol:
         return None

@@ -77,6 +77,17 @@ class OsqpBackend(Backend):
         self._u = np.concatenate([np.zeros(6), spec.t_max])
         self._kkt = kkt_system(spec, np.zeros((6, n)), np.zeros(6))  # for the checks
         self._P = sp.triu(sp.csc_matrix(spec.W), format="csc")
+        # Views written per pose (made once: slicing costs as much as the copies it feeds)
+        K, k_lo, k_hi = self._kkt
+        self._views = (
+            self._Ax_view[:, :6].T,  # (6, n): A in OSQP's Ax
+            self._l[:6],
+            self._u[:6],
+            K[n : n + 6, :n],  # A in the KKT matrix
+            K[:n, n : n + 6].T,  # A^T there, seen as (6, n)
+            k_lo[n : n + 6],
+            k_hi[n : n + 6],
+        )
         self._osqp = None  # osqp.OSQP
         self._ext = None  # its compiled solver, when exposed
         self._S = None  # osqp.SolverStatus, set with the instance
@@ -114,15 +125,14 @@ class OsqpBackend(Backend):
         """One pose: SOLVED (with the multipliers ``y`` of ``[A; I]`` and :attr:`kkt`),
         INFEASIBLE (``direction``: the wrench part of OSQP's primal infeasibility certificate
         turned into a direction), MAX_ITER (the last iterate) or ERROR."""
-        n = self.spec.n
-        self._Ax_view[:, :6] = A.T
-        self._l[:6] = b
-        self._u[:6] = b
-        K, k_lo, k_hi = self._kkt
-        K[:n, n : n + 6] = A.T
-        K[n : n + 6, :n] = A
-        k_lo[n : n + 6] = b
-        k_hi[n : n + 6] = b
+        ax, l6, u6, kA, kAT, klo, khi = self._views
+        ax[...] = A
+        l6[...] = b
+        u6[...] = b
+        kA[...] = A
+        kAT[...] = A
+        klo[...] = b
+        khi[...] = b
         ext = self._ext
         if self._osqp is None:
             self._setup()

@@ -47,9 +47,14 @@ class Spec:
     grad_tol: float
 
 
+_sum = np.add.reduce
+
+
 def finite(a: np.ndarray) -> bool:
-    """All entries finite (a NaN or inf makes the sum non-finite; a huge sum is re-checked)."""
-    s = float(a.sum())
+    """All entries finite (a NaN or inf makes the sum non-finite; a huge sum is re-checked).
+
+    ``np.add.reduce(a, None)`` is ``a.sum()`` without its Python-level wrapper."""
+    s = float(_sum(a, None))
     return s - s == 0.0 or bool(np.isfinite(a).all())
 
 
@@ -206,6 +211,7 @@ class PoseData:
         self._buf.set_arg(0, memoryview(self._x))
         self._buf.set_res(0, memoryview(self._A))
         self._buf.set_res(1, memoryview(self._wg))
+        self._AT = self._A.reshape(n, 6).T  # A (6, n), a view of the output buffer
         self._maps: dict[int, tuple] = {}  # this thread's buffers of the mapped Functions
 
     def _check_thread(self) -> None:
@@ -220,7 +226,17 @@ class PoseData:
             self._check_thread()
         self._x[:] = X
         self._trigger()
-        return self._A.reshape(self.n, 6).T.copy(), self._wg.copy()
+        return self._AT.copy(), self._wg.copy()
+
+    def one_b(self, X: np.ndarray, w) -> tuple[np.ndarray, np.ndarray]:
+        """A (6, n) and ``b = -(w_grav + w)`` (6,) at one pose (fresh arrays; ``w`` checked)."""
+        if threading.get_ident() != self._owner:
+            self._check_thread()
+        self._x[:] = X
+        self._trigger()
+        b = np.add(self._wg, w)
+        np.negative(b, out=b)
+        return self._AT.copy(), b
 
     def many(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A (N, 6, n) and w_grav (N, 6) at N poses (fresh arrays)."""
