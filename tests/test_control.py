@@ -418,7 +418,7 @@ def test_tracking_doc_example_runs(monkeypatch):
 
 
 def test_run_duration_follows_a_rate_override(monkeypatch):
-    from wdpss_opt.control import tracking
+    from wdpss_opt.studies import tracking
 
     setup = tracking.load_tracking(PROBLEMS / "track_paper.toml")
     seen = {}

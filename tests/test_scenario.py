@@ -137,9 +137,19 @@ def test_pickle_and_replace():
     sc = load_scenario(PROBLEMS / "sweep_paper.toml")
     back = pickle.loads(pickle.dumps(sc))
     assert back.data == sc.data and back.sweep == sc.sweep
-    assert back.robot is sc.robot  # one Robot per geometry file per process
+    # the robot is rebuilt from the geometry file on the other side: the same rig
+    assert back.robot is not sc.robot
+    np.testing.assert_array_equal(
+        back.robot.lengths(back.robot.home), sc.robot.lengths(sc.robot.home)
+    )
     v = sc.replace({"sweep.rate": 0.2, "wind_speed": 10.0})
     assert v.sweep.rate == 0.2 and v.wind_speed == 10.0 and sc.sweep.rate == 0.157
+    assert v.robot is sc.robot  # a variant keeps the Robot (and what it owns: the planner's NLP)
+    robots: dict = {}
+    a = load_scenario(PROBLEMS / "sweep_paper.toml", robots)
+    b = load_scenario(PROBLEMS / "sweep_wind.toml", robots)
+    assert a.robot is b.robot and list(robots) == [str(a.geometry_path)]  # caller-owned sharing
+    assert load_scenario(PROBLEMS / "sweep_paper.toml").robot is not a.robot  # no hidden cache
     with pytest.raises(ScenarioError, match="sweep.rate"):
         sc.replace({"sweep.rate": -1.0})
 

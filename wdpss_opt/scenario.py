@@ -9,7 +9,7 @@ the reason. Everything but ``geometry`` and ``[sweep]`` has a default.
 Stable API (the tracking controllers build on it)::
 
     sc = load_scenario("problems/sweep_paper.toml")
-    sc.robot            # wdpss_opt.model.Robot of the geometry (cached per file)
+    sc.robot            # wdpss_opt.model.Robot of the geometry
     sc.geometry_path    # absolute Path of the geometry file
     sc.sweep            # Sweep: kind, axis, angles (rad), rate (rad/s), holds (s), ...
     sc.sweep.reference(t)   # attack-angle reference (rad) where the sweep defines one
@@ -18,7 +18,9 @@ Stable API (the tracking controllers build on it)::
     sc.replace({"sweep.rate": 0.2, "wind_speed": 10.0})   # a validated variant
 
 Scenarios pickle as their source dictionary (cheap to send to a process pool); the robot is
-rebuilt, once per process and geometry file, on the other side.
+rebuilt on the other side. ``replace`` keeps the scenario's Robot (so what the Robot owns, such
+as the planner's NLP, is reused); ``load_scenario(path, robots=...)`` shares Robots between
+scenarios through a mapping the caller owns (resolved geometry path -> Robot).
 """
 
 from __future__ import annotations
@@ -95,16 +97,16 @@ _LIMITS = {
 }
 _SOLVER = {"name", "max_iter", "tol", "verbose", "options"}
 
-_ROBOTS: dict[tuple[str, float], Robot] = {}
 
-
-def robot_for(path: str | Path) -> Robot:
-    """The Robot of a geometry file, built once per process per (file, modification time)."""
-    p = Path(path).resolve()
-    key = (str(p), p.stat().st_mtime)
-    if key not in _ROBOTS:
-        _ROBOTS[key] = Robot.from_file(p)
-    return _ROBOTS[key]
+def robot_for(path: str | Path, robots: dict[str, Robot] | None = None) -> Robot:
+    """The Robot of a geometry file: from ``robots`` (a mapping the caller owns, resolved path ->
+    Robot, filled on first use) or, without it, built anew."""
+    p = str(Path(path).resolve())
+    if robots is None:
+        return Robot.from_file(p)
+    if p not in robots:
+        robots[p] = Robot.from_file(p)
+    return robots[p]
 
 
 # ---------------------------------------------------------------------------------- dataclasses
@@ -276,21 +278,27 @@ class Scenario:
                 node.pop(last, None)
             else:
                 node[last] = value
-        return scenario_from_dict(data, self.source, self.base_dir)
+        robots = {str(self.geometry_path): self.robot}  # same file: the same Robot
+        return scenario_from_dict(data, self.source, self.base_dir, robots=robots)
 
 
 # ---------------------------------------------------------------------------------- loading
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (errors: :class:`ScenarioError`)."""
+def load_scenario(path: str | Path, robots: dict[str, Robot] | None = None) -> Scenario:
+    """Read and validate a scenario TOML file (errors: :class:`ScenarioError`); ``robots``: see
+    :func:`robot_for`."""
     p = Path(path)
     data = read_toml(p, ScenarioError)
-    return scenario_from_dict(data, str(p), str(p.resolve().parent))
+    return scenario_from_dict(data, str(p), str(p.resolve().parent), robots=robots)
 
 
 def scenario_from_dict(
-    data: dict[str, Any], source: str = "<memory>", base_dir: str | Path = "."
+    data: dict[str, Any],
+    source: str = "<memory>",
+    base_dir: str | Path = ".",
+    robots: dict[str, Robot] | None = None,
 ) -> Scenario:
-    """Validate a scenario given as a dictionary; relative paths are taken from ``base_dir``."""
+    """Validate a scenario given as a dictionary; relative paths are taken from ``base_dir``;
+    ``robots``: see :func:`robot_for`."""
     _keys(source, "<top>", data, _TOP, {"geometry", "sweep"})
     base = Path(base_dir)
     geo = data["geometry"]
@@ -299,7 +307,7 @@ def scenario_from_dict(
     geometry_path = (base / geo).resolve()
     if not geometry_path.is_file():
         raise ScenarioError(source, "geometry", f"file {geometry_path} does not exist")
-    robot = robot_for(geometry_path)
+    robot = robot_for(geometry_path, robots)
     wind = _num(source, "wind_speed", data.get("wind_speed", 0.0), lo=0.0)
     aero = data.get("aero_data")
     aero_path = None

@@ -3,32 +3,39 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from ..errors import InfeasibleError, InputError
+from ..model import Robot
 from ..scenario import Scenario, load_scenario, scenario_from_dict
 from .planner import Planner
 from .problem import layout
 from .result import Plan
 
-_PLANNERS: dict[tuple, Planner] = {}  # per process: one planner (NLP + warm start) per shape
 
-
-def to_scenario(problem: Scenario | str | Path | dict) -> Scenario:
+def to_scenario(
+    problem: Scenario | str | Path | dict, robots: dict[str, Robot] | None = None
+) -> Scenario:
     """A Scenario from a Scenario, a path to a scenario file, or ``{"data": ..., "base_dir":
-    ...}`` / a plain scenario dict (relative paths then from the current folder)."""
+    ...}`` / a plain scenario dict (relative paths then from the current folder). ``robots``
+    (resolved geometry path -> Robot, owned by the caller) shares Robots between scenarios."""
     if isinstance(problem, Scenario):
         return problem
     if isinstance(problem, str | Path):
-        return load_scenario(problem)
+        return load_scenario(problem, robots)
     if isinstance(problem, dict):
         if "data" in problem:
             return scenario_from_dict(
-                problem["data"], problem.get("source", "<memory>"), problem.get("base_dir", ".")
+                problem["data"],
+                problem.get("source", "<memory>"),
+                problem.get("base_dir", "."),
+                robots,
             )
-        return scenario_from_dict(problem)
+        return scenario_from_dict(problem, robots=robots)
     raise InputError(f"plan: expected a Scenario, a path or a dict, got {type(problem).__name__}")
 
 
@@ -38,12 +45,10 @@ def planner_for(
     solver: str | None = None,
     compile: bool | None = None,
 ) -> Planner:
-    """This process's Planner for the scenario's shape (built on first use)."""
-    key = (id(sc.robot), layout(sc, intervals).key, solver or sc.solver.name, compile)
-    pl = _PLANNERS.get(key)
-    if pl is None or pl.scenario.robot is not sc.robot:
-        pl = _PLANNERS[key] = Planner(sc, intervals, solver, compile)
-    return pl
+    """The calling thread's Planner for the scenario's shape on its robot (built on first use,
+    kept by the robot: its NLP is shared, its warm start is per thread)."""
+    key = ("planner", layout(sc, intervals).key, solver or sc.solver.name, compile)
+    return sc.robot.per_thread(key, lambda: Planner(sc, intervals, solver, compile))
 
 
 def plan(
@@ -65,12 +70,24 @@ def plan(
     return planner_for(sc, intervals, solver, compile).solve(sc, warm=warm)
 
 
-def _plan_worker(args: tuple) -> Plan | Exception:
-    problem, kw = args
-    try:
-        return plan(problem, **kw)
-    except InfeasibleError as exc:  # returned, not raised: one infeasible case keeps the batch
-        return exc
+def _plan_chunk(problems: list, kw: dict) -> list[Plan | InfeasibleError]:
+    """Worker: consecutive problems sharing one Robot per geometry file (so one NLP per shape
+    and worker, and warm starts chain along the chunk)."""
+    robots: dict[str, Robot] = {}
+    out: list[Plan | InfeasibleError] = []
+    for problem in problems:
+        try:
+            out.append(plan(to_scenario(problem, robots), **kw))
+        except InfeasibleError as exc:  # returned, not raised: one infeasible case keeps the batch
+            out.append(exc)
+    return out
+
+
+def _recipe(problem: Scenario | str | Path | dict) -> Scenario | str | Path | dict:
+    """What pickles cheaply and rebuilds without a Robot: a scenario's source dictionary."""
+    if isinstance(problem, Scenario):
+        return {"data": problem.data, "source": problem.source, "base_dir": problem.base_dir}
+    return problem
 
 
 def plan_many(
@@ -78,19 +95,25 @@ def plan_many(
     executor: cf.Executor | None = None,
     *,
     warm: bool = True,
+    chunksize: int | None = None,
     **kw: Any,
 ) -> list[Plan | InfeasibleError]:
     """Plan a batch, in order; infeasible cases come back as their InfeasibleError.
 
-    ``executor``: any ``concurrent.futures.Executor`` (default: serial in this process). Each
-    problem is sent as what pickles cheaply (a Scenario pickles as its source dict); workers cache
-    one NLP per shape, so a process pool pays the build once per worker. ``warm`` chains warm
-    starts between consecutive problems of a worker.
+    ``executor``: any ``concurrent.futures.Executor`` (default: serial in this process). The
+    problems go in ``chunksize`` consecutive chunks (default: the batch split evenly over the
+    CPUs), each sent as what pickles cheaply (a scenario's source dict); a chunk shares one Robot
+    per geometry file, so a worker builds one NLP per shape and chunk. ``warm`` chains warm
+    starts between consecutive problems of a chunk.
     """
-    items = [(p, dict(kw, warm=warm)) for p in problems]
+    kw = dict(kw, warm=warm)
+    items = list(problems)
     if executor is None:
-        return [_plan_worker(it) for it in items]
-    return list(executor.map(_plan_worker, items))
+        return _plan_chunk(items, kw)
+    size = chunksize or max(1, math.ceil(len(items) / (os.cpu_count() or 1)))
+    chunks = [[_recipe(p) for p in items[i : i + size]] for i in range(0, len(items), size)]
+    futures = [executor.submit(_plan_chunk, ch, kw) for ch in chunks]
+    return [r for f in futures for r in f.result()]
 
 
 def max_frequency(

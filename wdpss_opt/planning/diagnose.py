@@ -31,7 +31,7 @@ def static_margin(sc: Scenario, X: np.ndarray) -> float:
 
     r, lim = sc.robot, sc.limits
     A = r.structure_matrix(X)
-    w = r.gravity_wrench(X) + aero_wrench(X[None, :], sc.wind_speed, sc.aero_data)[0]
+    w = r.gravity_wrench(X) + aero_wrench(r, X[None, :], sc.wind_speed, sc.aero_data)[0]
     n = r.n_wires
     # variables (t, s): max s; t - s >= t_min, t + s <= t_max
     c = np.zeros(n + 1)

@@ -21,7 +21,7 @@ t_ref, the weights) or a bound (angles, references, limits), so re-solving never
 from __future__ import annotations
 
 import time
-import weakref
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -31,8 +31,6 @@ from ..model import Robot
 from .collocation import coefficients, nodes
 from .problem import Layout
 
-_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
 
 def point_function(robot: Robot, wind: bool, aero_data: str | None = None) -> ca.Function:
     """``(X, Xd, a, tau, V) -> (residual 6, tensions n, wire speeds n)`` (one CSE'd SX Function)."""
@@ -40,7 +38,7 @@ def point_function(robot: Robot, wind: bool, aero_data: str | None = None) -> ca
     X, Xd, a = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6), ca.SX.sym("a", 6)
     tau, V = ca.SX.sym("tau", n), ca.SX.sym("V")
     f = robot.functions
-    w = aero_function(aero_data)(X, V) if wind else ca.SX.zeros(6)
+    w = aero_model(robot, aero_data).casadi_function()(X, V) if wind else ca.SX.zeros(6)
     r = f["residual"](X, Xd, a, tau, w)
     t = f["tensions_implicit"](X, Xd, a, tau)
     ldot = f["wire_rates"](X, Xd, a)[0]
@@ -54,22 +52,13 @@ def point_function(robot: Robot, wind: bool, aero_data: str | None = None) -> ca
     )
 
 
-_AERO: dict = {}
-
-
-def aero_model(path: str | None = None):
-    """The aero model (shipped data unless ``path``), loaded once per process."""
-    from ..aero import AeroModel  # layer 3; imported only when the wind is on
+def aero_model(robot: Robot, path: str | Path | None = None):
+    """The aero model (shipped data unless ``path``) the planner uses with ``robot``, loaded once
+    per robot and file (kept in the robot's store)."""
+    from ..aero import AeroModel  # imported only when the wind is on
 
     key = None if path is None else str(path)
-    if key not in _AERO:
-        _AERO[key] = AeroModel.from_file(path)
-    return _AERO[key]
-
-
-def aero_function(path: str | None = None) -> ca.Function:
-    """The aero model's ``aero_wrench(X, V)`` casadi.Function (built once per model)."""
-    return aero_model(path).casadi_function()
+    return robot.derived(("aero_model", key), lambda: AeroModel.from_file(path))
 
 
 class Vars:
@@ -438,8 +427,4 @@ def solver_options(
 def nlp_for(robot: Robot, lay: Layout, compile: bool | None = None) -> NLP:
     """The NLP of (robot, layout shape), built once and cached per robot (see
     :mod:`.compiled` for ``compile``)."""
-    per_robot = _CACHE.setdefault(robot, {})
-    key = (lay.key, compile)
-    if key not in per_robot:
-        per_robot[key] = NLP(robot, lay, compile)
-    return per_robot[key]
+    return robot.derived(("nlp", lay.key, compile), lambda: NLP(robot, lay, compile))
