@@ -108,7 +108,7 @@ def reference_actuation_many(
     polygon solver for 8 wires, OSQP warm-started along the times otherwise), limits tightened by
     ``margin``.
     """
-    from ..tension import distribute_many
+    from ..tension import default_solver, distribute_many
 
     times = np.asarray(times, dtype=float)
     Xr, Xdr, Xddr, tau = reference.sample(times)
@@ -128,7 +128,7 @@ def reference_actuation_many(
         w_ext=-w_wires.T,
         include_gravity=False,
         A=A,
-        solver="polygon" if n == 8 else "osqp",
+        solver=default_solver(model),
         t_min=np.asarray(model.tension_min) + margin,
         t_max=np.asarray(model.tension_max) - margin,
     )
