@@ -1,6 +1,6 @@
 """Geometry files: reading and validating a WDPSS description into an immutable object.
 
-The TOML format is documented in ``docs/model.md`` (and ``DESIGN.md``): SI units except the home
+The TOML format is documented in ``docs/model.md``: SI units except the home
 attitude, which is given in degrees (``attitude_deg``). Unknown keys are errors, so that a typo
 is never ignored silently. Every error is a :class:`~wdpss_opt.errors.GeometryError` naming the
 file, the field and the reason.

@@ -1,6 +1,6 @@
 """External wrenches on the model: gravity, aerodynamics and the inertial (d'Alembert) wrench.
 
-Convention (``DESIGN.md``): the wires put ``A t`` on the model and statics reads
+Convention (``docs/model.md``): the wires put ``A t`` on the model and statics reads
 ``A t + w_ext = 0`` with ``w_ext = w_grav + w_aero + w_inertial``; every wrench is (force, moment
 about the model's reference point), fixed frame, N and N m.
 

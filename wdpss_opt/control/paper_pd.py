@@ -1,9 +1,9 @@
 """The paper's PD law, Eq. (7), exactly as published, with the null-space term v made explicit.
 
 Eq. (7): ``tau = (J_p^T)^+ (K_P (X_d - X) + K_v (X_d_dot - X_dot) + F_g) + v`` with
-``J_p^T v = 0``. The paper writes its dynamics with the right-hand side ``J_p^T tau - F_g``. In our
-conventions (DESIGN.md) the generalised force of tau is ``-J^T tau`` with ``J = dl/dX``, so the
-paper's Jacobian is ``J_p = -J = A^T diag(I, E)`` and the law reads
+``J_p^T v = 0``. The paper writes its dynamics with the right-hand side ``J_p^T tau - F_g``. In
+our conventions (``docs/model.md``) the generalised force of tau is ``-J^T tau`` with
+``J = dl/dX``, so the paper's Jacobian is ``J_p = -J = A^T diag(I, E)`` and the law reads
 
     tau0 = -(J^T)^+ Q,   Q = K_P (X_d - X) + K_v (X_d_dot - X_dot) + F_g,
     F_g  = -diag(I, E)^T (w_grav(X) + w_load),   (J^T)^+ = J (J^T J)^-1,
