@@ -216,19 +216,21 @@ _PY_MPC_SOLVE = f"Python {_MPC}, OSQP: solve only"
 
 
 def _mpc_sequence(n: int):
-    """The MPC (H = 10) on the paper sweep, tapped, stepped for n periods from t = 1 s with
-    measured states 1 mm / 0.2 deg off the reference; returns the tap and ns per MPC.step."""
+    """The MPC (H = 10) on the paper sweep, its solver made by a QPRecorder, stepped for n
+    periods from t = 1 s with measured states 1 mm / 0.2 deg off the reference; returns the MPC,
+    the recorder and ns per MPC.step (recording included)."""
     import time
 
-    from wdpss_opt.codegen.mpc_qp import tap_mpc
+    from wdpss_opt.codegen.mpc_qp import QPRecorder
     from wdpss_opt.control.mpc import MPC
     from wdpss_opt.studies import load_tracking
 
     setup = load_tracking(ROOT / "problems" / "track_paper.toml")
     opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}
-    mpc = MPC(horizon=10, **opts)
+    rec = QPRecorder()
+    mpc = MPC(horizon=10, **opts, solver_factory=rec)
     dt = 1.0 / setup.rate
-    tap = tap_mpc(mpc, setup.plant, setup.reference, dt, setup.loads()[1])
+    mpc.reset(setup.plant, setup.reference, dt, setup.loads()[1])
     rng = np.random.default_rng(10)
     t0 = time.perf_counter()
     for k in range(n):
@@ -236,7 +238,7 @@ def _mpc_sequence(n: int):
         X, Xd, _, _ = setup.reference.sample(t)
         noise = np.r_[rng.normal(0, 1e-3, 3), np.radians(rng.normal(0, 0.2, 3))]
         mpc.step(t, X + noise, Xd + np.r_[rng.normal(0, 1e-2, 3), rng.normal(0, 0.02, 3)])
-    return tap, (time.perf_counter() - t0) / n * 1e9
+    return mpc, rec, (time.perf_counter() - t0) / n * 1e9
 
 
 def _stats(values: list[float]) -> dict:
@@ -248,21 +250,21 @@ def _stats(values: list[float]) -> dict:
     }
 
 
-def _python_mpc_passes(tap, repeats: int) -> tuple[list[float], list[float], float]:
-    """Python OSQP on the tapped sequence (same updates, warm starts, settings), per pass:
-    ns per period spent in update + warm_start and in solve; total iterations of the last."""
+def _python_mpc_passes(qp, rec, repeats: int) -> tuple[list[float], list[float], float]:
+    """Python OSQP on the recorded sequence (same setup ``qp``, updates, warm starts,
+    settings), per pass: ns per period spent in update + warm_start and in solve; total
+    iterations of the last."""
     import time
 
     import osqp
 
-    qp = tap.setup
     solver = osqp.OSQP()
-    solver.setup(qp.P, qp.q, qp.A, qp.l, qp.u, **tap.settings)
+    solver.setup(qp.P.copy(), qp.q, qp.A.copy(), qp.l, qp.u, **qp.settings)
     upd, sol, iters = [], [], 0.0
     for _ in range(repeats):
         tu = ts = 0
         iters = 0.0
-        for s in tap.solves:
+        for s in rec.solves:
             kw = {"q": s.qp.q, "l": s.qp.l, "u": s.qp.u}
             if s.update_P:
                 kw["Px"] = s.qp.P.data
@@ -276,8 +278,8 @@ def _python_mpc_passes(tap, repeats: int) -> tuple[list[float], list[float], flo
             r = solver.solve(raise_error=False)
             t2 = time.perf_counter_ns()
             tu, ts, iters = tu + t1 - t0, ts + t2 - t1, iters + r.info.iter
-        upd.append(tu / len(tap.solves))
-        sol.append(ts / len(tap.solves))
+        upd.append(tu / len(rec.solves))
+        sol.append(ts / len(rec.solves))
     return upd, sol, iters
 
 
@@ -286,14 +288,14 @@ def _mpc_rows(quick: bool) -> tuple[dict, dict]:
     from wdpss_opt.codegen.mpc_qp import driver_records, time_mpc_qp, write_mpc_qp
 
     n, repeats = (50, 3) if quick else (500, 5)
-    tap, step_ns = _mpc_sequence(n)
+    mpc, rec, step_ns = _mpc_sequence(n)
     with tempfile.TemporaryDirectory() as tmp:
-        res = write_mpc_qp(tap, Path(tmp) / "mpc_qp")
+        res = write_mpc_qp(mpc, Path(tmp) / "mpc_qp")
         build(res.folder, cflags="-O2")
-        passes = time_mpc_qp(res.driver, driver_records(tap.solves), repeats)
+        passes = time_mpc_qp(res.driver, driver_records(rec.solves), repeats)
     c_all = [(p["update_ns"] + p["solve_ns"]) / p["records"] for p in passes]
     c_sol = [p["solve_ns"] / p["records"] for p in passes]
-    py_upd, py_sol, py_iters = _python_mpc_passes(tap, repeats)
+    py_upd, py_sol, py_iters = _python_mpc_passes(mpc.qp_data(), rec, repeats)
     rows = {
         _C_MPC: _stats(c_all),
         _C_MPC_SOLVE: _stats(c_sol),
@@ -304,7 +306,7 @@ def _mpc_rows(quick: bool) -> tuple[dict, dict]:
         "periods": n,
         "variables": res.n,
         "constraints": res.m,
-        "matrix_updates": int(sum(s.update_A for s in tap.solves)),
+        "matrix_updates": int(sum(s.update_A for s in rec.solves)),
         "iterations_per_period_C": passes[-1]["iterations"] / n,
         "iterations_per_period_Python": py_iters / n,
         "python_mpc_step_ns": step_ns,

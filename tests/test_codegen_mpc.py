@@ -1,11 +1,13 @@
 """The MPC's QP in C (OSQP's generated solver): C = Python OSQP = an independent solver.
 
 The MPC (H = 10) tracks the paper's sweep on the paper rig as ``problems/track_paper.toml``
-sets it up; its OSQP instance is tapped (``tap_mpc``) and the controller is stepped at 12
-control periods with perturbed measured states. A second MPC, on the rig with a 25 N tension
-ceiling and a 5 cm / 10 deg initial error (as in tests/test_control.py), gives QPs with many
-active tension limits; the solver generated for the sweep solves them too, after updating all
-of P, A, q, l and u (one pattern, any values). The generated folder is built once per module.
+sets it up; it describes its QP (``MPC.qp_data()``, ``qp_updates``, ``last_update``), its solver
+is made by a ``QPRecorder`` given to that one instance (``solver_factory``), and the controller is
+stepped at 12 control periods with perturbed measured states. A second MPC, on the rig with a
+25 N tension ceiling and a 5 cm / 10 deg initial error (as in tests/test_control.py), gives QPs
+with many active tension limits; the solver generated for the sweep solves them too, after
+updating all of P, A, q, l and u (one pattern, any values). The generated folder is built once
+per module.
 """
 
 from __future__ import annotations
@@ -26,12 +28,11 @@ from wdpss_opt import Robot
 from wdpss_opt.codegen import CodegenError, build
 from wdpss_opt.codegen.mpc_qp import (
     QPData,
-    QPTap,
+    QPRecorder,
     driver_records,
     generate_mpc_qp,
     replay_python,
     run_mpc_qp,
-    tap_mpc,
     write_mpc_qp,
 )
 from wdpss_opt.control import SetPoint
@@ -54,10 +55,11 @@ def sweep():
 
     setup = load_tracking(PROBLEMS / "track_paper.toml")
     opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}
-    mpc = MPC(horizon=10, **opts)
-    tap = tap_mpc(mpc, setup.plant, setup.reference, 1.0 / setup.rate, setup.loads()[1])
+    rec = QPRecorder()
+    mpc = MPC(horizon=10, **opts, solver_factory=rec)
+    mpc.reset(setup.plant, setup.reference, 1.0 / setup.rate, setup.loads()[1])
     rng = np.random.default_rng(6)
-    deviations = []
+    deviations, taus, updates, current = [], [], [], []
     for t in TIMES:
         X, Xd, _, _ = setup.reference.sample(t)
         d = np.r_[
@@ -66,27 +68,39 @@ def sweep():
             rng.normal(0, 2e-2, 3),
             np.radians(rng.normal(0, 5, 3)),
         ]
-        mpc.step(t, X + d[:6], Xd + d[6:])
+        taus.append(mpc.step(t, X + d[:6], Xd + d[6:]))
         deviations.append(d)
-    return SimpleNamespace(setup=setup, mpc=mpc, tap=tap, deviations=np.array(deviations))
+        updates.append(mpc.last_update)
+        current.append(mpc.qp_data(current=True))
+    return SimpleNamespace(
+        setup=setup,
+        opts=opts,
+        mpc=mpc,
+        rec=rec,
+        deviations=np.array(deviations),
+        taus=np.array(taus),
+        updates=updates,
+        current=current,
+    )
 
 
 @pytest.fixture(scope="module")
 def ceiling(robot):
     """QPs with active tension limits: 25 N ceiling, large initial error."""
     r25 = Robot(dataclasses.replace(robot.geometry, tension_max=np.full(8, 25.0)))
-    mpc = MPC(horizon=10, q=(1e4, 1e4, 1.0, 1.0), margin=0.5)
-    tap = tap_mpc(mpc, r25, SetPoint(r25.home, 0.5), 1e-3)
+    rec = QPRecorder()
+    mpc = MPC(horizon=10, q=(1e4, 1e4, 1.0, 1.0), margin=0.5, solver_factory=rec)
+    mpc.reset(r25, SetPoint(r25.home, 0.5), 1e-3)
     for k, z in enumerate((0.05, 0.045, 0.04, 0.02, 0.01)):
         X = r25.home + np.r_[0.0, 0.0, z, 0.0, math.radians(200 * z), 0.0]
         mpc.step(k * 1e-3, X, np.r_[0.0, 0.0, -0.1 * k, 0.0, 0.0, 0.0])
-    return [s.qp for s in tap.solves]
+    return [s.qp for s in rec.solves]
 
 
 @pytest.fixture(scope="module")
 def built(sweep, tmp_path_factory):
     folder = tmp_path_factory.mktemp("mpcqp") / "mpc_qp"
-    res = write_mpc_qp(sweep.tap, folder)
+    res = write_mpc_qp(sweep.mpc, folder)
     log = build(folder, ("all", "mpc_qp_driver_malloc"))
     return SimpleNamespace(res=res, log=log, folder=folder)
 
@@ -117,34 +131,111 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-12))
 
 
-# ------------------------------------------------------------------------------ the tap
-def test_the_tap_records_the_mpc_qp_of_each_period(sweep):
-    tap, mpc = sweep.tap, sweep.mpc
+# ------------------------------------------------------------------------------ the QP description
+def _same_matrix(a: sp.csc_matrix, b: sp.csc_matrix) -> bool:
+    return (
+        a.shape == b.shape
+        and np.array_equal(a.indptr, b.indptr)
+        and np.array_equal(a.indices, b.indices)
+        and np.array_equal(a.data, b.data)
+    )
+
+
+def test_the_mpc_describes_its_qp(sweep):
+    """qp_data(): sizes, settings, layout; read-only; the QP at reset even after the steps (the
+    solver's own matrix updates do not reach it); the recorder saw the same setup."""
+    mpc, qp, rec = sweep.mpc, sweep.mpc.qp_data(), sweep.rec
+    assert qp.horizon == 10 and qp.n_wires == 8 and qp.du0 == 12 * 11
+    assert qp.n == 12 * 11 + 8 * 10 and qp.m == 12 + 12 * 10 + 8 * 10
+    assert qp.settings["eps_abs"] == mpc.eps and qp.settings["max_iter"] == mpc.max_iter
+    assert qp.settings["warm_starting"] and not qp.settings["polishing"]
+    for a in (qp.q, qp.l, qp.u, qp.P.data, qp.A.data, qp.perm):
+        assert not a.flags.writeable
+    with pytest.raises(TypeError):
+        qp.settings["eps_abs"] = 1.0
+    assert sorted(qp.perm.tolist()) == list(range(qp.A.nnz))
+    # P: the stage weights and the DARE terminal cost, upper triangle, symmetric as a whole
+    assert sp.tril(qp.P, -1).nnz == 0
+    np.testing.assert_array_equal(qp.P.diagonal()[12:24], mpc.qdiag)
+    np.testing.assert_array_equal(qp.P.diagonal()[qp.du0 :], np.full(80, mpc.r))
+    # at reset the first rows pin dx_0 = 0, the dynamics rows are equalities, tension rows ranges
+    np.testing.assert_array_equal(qp.l[:12], 0.0)
+    np.testing.assert_array_equal(qp.l[:132], qp.u[:132])
+    assert np.all(qp.l[132:] < qp.u[132:]) and np.all(qp.q == 0)
     ref = mpc.qp_matrices()
-    assert tap.horizon == 10 and tap.setup.n == ref["n_variables"] == 12 * 11 + 8 * 10
-    assert tap.setup.m == ref["n_constraints"] == 12 + 12 * 10 + 8 * 10
-    assert tap.settings["eps_abs"] == mpc.eps and tap.settings["max_iter"] == mpc.max_iter
-    assert len(tap.solves) == len(TIMES)
-    prev, refreshes = tap.setup, 0
-    for s, d in zip(tap.solves, sweep.deviations, strict=True):
+    assert _same_matrix(qp.A, ref["A"]) and _same_matrix(qp.P, ref["P"])
+    # what the recorder saw the solver set up with is the description, bit for bit
+    assert _same_matrix(rec.setup.P, qp.P) and _same_matrix(rec.setup.A, qp.A)
+    for k in "qlu":
+        np.testing.assert_array_equal(getattr(rec.setup, k), getattr(qp, k))
+    assert dict(rec.setup.settings) == dict(qp.settings)
+
+
+def test_the_update_sequence_is_the_described_one(sweep):
+    """Per step the solver got what ``last_update`` says, in the order ``qp_updates`` says; the
+    recorded QP of each solve is ``qp_data(current=True)``; numbers as the maths says."""
+    mpc, rec = sweep.mpc, sweep.rec
+    rule = mpc.qp_updates
+    assert rule.every_period == ("l", "u") and rule.on_refresh == ("Ax",)
+    assert rule.fixed == ("P", "q") and rule.refresh_every == mpc.lin_every and rule.warm_start
+    assert len(rec.solves) == len(TIMES)
+    base, prev, j_last, refreshes = mpc.qp_data(), mpc.qp_data(), None, 0
+    for s, upd, cur, d in zip(
+        rec.solves, sweep.updates, sweep.current, sweep.deviations, strict=True
+    ):
         qp = s.qp
+        # the recorded QP = the MPC's own description of the QP after this step
+        assert _same_matrix(qp.A, cur.A) and _same_matrix(qp.P, cur.P)
+        for k in "qlu":
+            np.testing.assert_array_equal(getattr(qp, k), getattr(cur, k))
+        np.testing.assert_array_equal(qp.l, upd.l)
+        np.testing.assert_array_equal(qp.u, upd.u)
+        # refresh exactly when the rule says, with all of A's values
+        j = upd.grid_index
+        expect = j_last is None or not (0 <= j - j_last < rule.refresh_every)
+        assert upd.refreshed == expect == s.update_A
+        if upd.refreshed:
+            np.testing.assert_array_equal(qp.A.data, upd.Ax)
+            j_last = j
+            refreshes += 1
+        else:
+            np.testing.assert_array_equal(qp.A.data, prev.A.data)
+        assert upd.fields == (("l", "u", "Ax") if expect else ("l", "u"))
+        # the warm start the MPC reports is the one the solver got
+        if upd.warm_x is None:
+            assert s.warm_x is None
+        else:
+            np.testing.assert_array_equal(s.warm_x, upd.warm_x)
+            np.testing.assert_array_equal(s.warm_y, upd.warm_y)
         # the first 12 rows pin dx_0 to the measured deviation from the reference
         np.testing.assert_allclose(qp.l[:12], d, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(qp.u[:12], qp.l[:12])
         np.testing.assert_array_equal(qp.l[12:132], qp.u[12:132])  # dynamics: equalities
         assert np.all(qp.l[132:] < qp.u[132:])  # tension rows: ranges
-        # every change of A's values comes with the update flag the driver acts on
-        changed = not np.array_equal(qp.A.data, prev.A.data)
-        assert s.update_A or not changed
-        refreshes += changed
-        assert not s.update_P and np.array_equal(qp.P.data, tap.setup.P.data)
+        assert not s.update_P and np.array_equal(qp.P.data, base.P.data)
+        np.testing.assert_array_equal(qp.q, base.q)
         # the recorded answer is OSQP's, to its tolerance (1e-4)
         r = qp.A @ s.x
         assert s.status_val == SOLVED
         assert np.all(r >= qp.l - 1e-3) and np.all(r <= qp.u + 1e-3)
         prev = qp
     assert refreshes >= 3  # the Jacobians were refreshed within the sample
-    assert all(s.warm_x is not None for s in tap.solves[1:])  # warm-started from the shift
+    assert all(s.warm_x is not None for s in rec.solves[1:])  # warm-started from the shift
+
+
+def test_recording_changes_nothing(sweep):
+    """The same MPC with the default solver factory (osqp.OSQP, no recorder) gives the same
+    actuator forces bit for bit: the recorder only forwards."""
+    setup = sweep.setup
+    mpc = MPC(horizon=10, **sweep.opts)
+    assert mpc.solver_factory is osqp.OSQP
+    mpc.reset(setup.plant, setup.reference, 1.0 / setup.rate, setup.loads()[1])
+    taus = []
+    for t, d in zip(TIMES, sweep.deviations, strict=True):
+        X, Xd, _, _ = setup.reference.sample(t)
+        taus.append(mpc.step(t, X + d[:6], Xd + d[6:]))
+    np.testing.assert_array_equal(np.array(taus), sweep.taus)
+    assert mpc.iterations == sweep.rec.solves[-1].iterations
 
 
 # ------------------------------------------------------------------------------ the C solver
@@ -163,10 +254,10 @@ def test_build_is_warning_free(built, tmp_path):
 def test_c_matches_python_osqp_and_an_independent_solver(sweep, built, ceiling):
     """Tight eps 1e-8, no polish: C = Python OSQP to 1e-6, both = Clarabel to 1e-5, relative
     to the solution's largest entry; 12 sweep QPs, then 5 with active tension limits."""
-    seq = list(sweep.tap.solves) + ceiling
+    seq = list(sweep.rec.solves) + ceiling
     res = built.res
     out = run_mpc_qp(res.driver, driver_records(seq), res.n, res.m, eps=1e-8, max_iter=50000)
-    xp, yp, status, iters = replay_python(sweep.tap, seq, settings=TIGHT)
+    xp, yp, status, iters = replay_python(sweep.mpc.qp_data(), seq, settings=TIGHT)
     assert np.all(out.exitflag == 0) and np.all(out.status_val == SOLVED)
     assert np.all(status == SOLVED)
     active = 0
@@ -186,7 +277,7 @@ def test_c_matches_python_osqp_and_an_independent_solver(sweep, built, ceiling):
 def test_c_replays_the_mpcs_own_solves(sweep, built):
     """The generated settings are the MPC's (eps 1e-4, max_iter 400); with its warm starts the
     C solver retraces Python OSQP iteration for iteration."""
-    res, solves = built.res, sweep.tap.solves
+    res, solves = built.res, sweep.rec.solves
     out = run_mpc_qp(res.driver, driver_records(solves), res.n, res.m)
     x = np.array([s.x for s in solves])
     assert out.iterations.tolist() == [s.iterations for s in solves]
@@ -195,7 +286,7 @@ def test_c_replays_the_mpcs_own_solves(sweep, built):
 
 
 def test_no_memory_allocated_at_run_time(sweep, built, ceiling):
-    seq = list(sweep.tap.solves) + ceiling
+    seq = list(sweep.rec.solves) + ceiling
     exe = built.folder / "mpc_qp_driver_malloc"
     res = built.res
     out = run_mpc_qp(exe, driver_records(seq), res.n, res.m)
@@ -214,7 +305,7 @@ def test_no_memory_allocated_at_run_time(sweep, built, ceiling):
 
 def test_text_mode_and_bad_input(sweep, built):
     res = built.res
-    rec = driver_records(sweep.tap.solves[:3])
+    rec = driver_records(sweep.rec.solves[:3])
     binary = run_mpc_qp(res.driver, rec, res.n, res.m)
     proc = subprocess.run(
         [str(res.driver), "-t"], input=rec.tobytes(), capture_output=True, check=True
@@ -264,7 +355,7 @@ def test_cli_and_generate_hook(sweep, built, tmp_path, capsys):
     assert (out / "example").is_file() and (out / "mpc_qp" / "mpc_qp_driver").is_file()
     # the rig-level solver (generated at rest at home) carries the sweep's QPs too
     res = built.res
-    rec = driver_records([s.qp for s in sweep.tap.solves[:2]])
+    rec = driver_records([s.qp for s in sweep.rec.solves[:2]])
     mine = run_mpc_qp(out / "mpc_qp" / "mpc_qp_driver", rec, res.n, res.m, eps=1e-8, max_iter=50000)
     ref = run_mpc_qp(res.driver, rec, res.n, res.m, eps=1e-8, max_iter=50000)
     assert np.all(mine.status_val == SOLVED)
@@ -278,24 +369,28 @@ def test_cli_and_generate_hook(sweep, built, tmp_path, capsys):
 
 
 def test_bad_requests_give_clear_errors(tmp_path, robot):
-    with pytest.raises(CodegenError, match="holds no MPC setup"):
-        write_mpc_qp(QPTap(), tmp_path / "never")
+    with pytest.raises(CodegenError, match="holds no QP"):
+        write_mpc_qp(MPC(horizon=2), tmp_path / "never")
+    assert not (tmp_path / "never").exists()
+    with pytest.raises(InputError, match="no QP before reset"):
+        MPC(horizon=2).qp_data()
+    with pytest.raises(InputError, match="solver_factory must be callable"):
+        MPC(horizon=2, solver_factory=osqp.OSQP())
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     with pytest.raises(CodegenError, match="existing file, not a folder"):
         generate_mpc_qp(PAPER, a_file, 2)
     with pytest.raises(InputError, match="horizon must be a whole number"):
         generate_mpc_qp(PAPER, tmp_path / "h", 2.5)
-
-    class NoQP(MPC):
-        def _setup(self) -> None:  # sets no OSQP instance up
-            pass
-
-        def qp_matrices(self):
-            return {"P": sp.eye(2), "A": sp.eye(2), "horizon": 1}
-
-    with pytest.raises(CodegenError, match="0 of the 0 OSQP instances"):
-        tap_mpc(NoQP(horizon=1), robot, SetPoint(robot.home, 0.1), 1e-3)
+    # one recorder records one solver: a second MPC given the same recorder takes it over
+    rec = QPRecorder()
+    first, second = MPC(horizon=1, solver_factory=rec), MPC(horizon=1, solver_factory=rec)
+    first.reset(robot, SetPoint(robot.home, 0.1), 1e-3)
+    second.reset(robot, SetPoint(robot.home, 0.1), 1e-3)
+    second.step(0.0, robot.home, np.zeros(6))
+    with pytest.raises(CodegenError, match="one recorder records one solver"):
+        first.step(0.0, robot.home, np.zeros(6))
+    assert len(rec.solves) == 1
 
 
 def test_doc_example_runs(monkeypatch):

@@ -9,8 +9,9 @@ PD step, an exact tension-distribution solver, ``example.c``, a batch evaluator 
 from __future__ import annotations
 
 from .build import build, run_binary
+from .common import CodegenError, geometry_digest
 from .functions import CFunction, Port, model_functions
-from .generate import CodegenError, CodegenResult, generate, geometry_digest
+from .generate import CodegenResult, generate
 from .pd import DEFAULT_KP, DEFAULT_KV, pd_function
 
 __all__ = [

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .generate import CodegenError
+from .common import CodegenError
 
 DEFAULT_CFLAGS = "-O2 -Wall -Wextra"
 

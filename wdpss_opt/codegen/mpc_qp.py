@@ -3,18 +3,20 @@
 What is carried. :class:`wdpss_opt.control.mpc.MPC` solves one QP per control period,
 ``min 1/2 z'Pz + q'z`` subject to ``l <= A z <= u``, on one fixed sparsity pattern: each period
 it updates ``l`` and ``u`` (and the values of ``A`` when its Jacobians are refreshed),
-warm-starts and solves. OSQP 1.x generates C for exactly that, its embedded mode 2
-(``codegen(parameters='matrices')``): one static workspace holding the data, the scaling, the
-KKT factorisation and the iterates, update functions for ``q``, ``l``, ``u`` and the values of
-``P`` and ``A``, and a solver built without any allocator.
+warm-starts and solves (``MPC.qp_updates`` says so). OSQP 1.x generates C for exactly that, its
+embedded mode 2 (``codegen(parameters='matrices')``): one static workspace holding the data, the
+scaling, the KKT factorisation and the iterates, update functions for ``q``, ``l``, ``u`` and
+the values of ``P`` and ``A``, and a solver built without any allocator.
 
-How the QP is obtained. The MPC sets its OSQP instance up inside ``reset``. :func:`tap_mpc`
-calls ``reset`` with a recording subclass of ``osqp.OSQP`` standing in for ``osqp.OSQP``, so
-every ``setup``, ``update``, ``warm_start`` and ``solve`` the controller makes afterwards is
-recorded in a :class:`QPTap` while the controller runs unchanged (the subclass only forwards).
-The recorded setup is checked against ``MPC.qp_matrices()`` (same P, same A pattern and values).
+Where the QP comes from. The MPC describes its QP: ``MPC.qp_data()`` is a read-only
+:class:`~wdpss_opt.control.mpc.QPData` (P, q, A, l, u, the OSQP settings, the horizon and index
+maps) of the QP it set its solver up with at ``reset``. Nothing is intercepted. For the values of
+each period (tests, the benchmark) the MPC takes a ``solver_factory``: a :class:`QPRecorder`
+given to one MPC instance makes its solver, forwards every call to a real OSQP instance and
+records the setup and, per solve, the QP as it stood, the updates and Python OSQP's answer
+(:class:`QPSolve`).
 
-Generation. :func:`write_mpc_qp` sets a fresh OSQP instance up with the recorded data and
+Generation. :func:`write_mpc_qp` sets a fresh OSQP instance up with the MPC's QP data and
 settings, runs ``codegen(parameters='matrices', compile=False)`` into a temporary folder (OSQP's
 own compile step downloads pybind11), keeps OSQP's C sources under ``osqp/``, removes the
 generation time OSQP stamps into its files (so the same QP gives byte-identical files), and adds
@@ -30,33 +32,35 @@ import math
 import re
 import subprocess
 import tempfile
-import threading
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+import textwrap
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import osqp
-import scipy.sparse as sp
 
+from ..control.mpc import MPC, QPData
+from ..control.reference import SetPoint
 from ..errors import InputError
 from ..geometry import Geometry
 from ..model import Robot
-from .generate import CodegenError, as_robot, geometry_digest, template, write_files
+from .common import CodegenError, as_robot, geometry_digest, template, write_files
+from .ctext import comment_safe
 
 __all__ = [
     "DriverResult",
     "MpcQpResult",
-    "check_horizon",
     "QPData",
+    "QPRecorder",
     "QPSolve",
-    "QPTap",
+    "RecordingSolver",
+    "check_horizon",
     "driver_records",
     "generate_mpc_qp",
     "replay_python",
     "run_mpc_qp",
-    "tap_mpc",
     "time_mpc_qp",
     "write_mpc_qp",
 ]
@@ -71,46 +75,11 @@ _CLOCK = re.compile(r"\b\d\d:\d\d:\d\d\b")
 _SKIP = {"Makefile", "emosqp.c", "CMakeLists.txt", "setup.py", "bindings.cpp"}
 
 
-# ------------------------------------------------------------------------------ the QP data
-@dataclass(frozen=True, eq=False)
-class QPData:
-    """One QP in OSQP's form: ``min 1/2 z'Pz + q'z``, ``l <= A z <= u``; P upper triangle, CSC."""
-
-    P: sp.csc_matrix
-    q: np.ndarray
-    A: sp.csc_matrix
-    l: np.ndarray  # noqa: E741 - OSQP's name
-    u: np.ndarray
-
-    @property
-    def n(self) -> int:
-        return self.A.shape[1]
-
-    @property
-    def m(self) -> int:
-        return self.A.shape[0]
-
-    def full_P(self) -> sp.csc_matrix:
-        """The symmetric P from its stored upper triangle."""
-        return (self.P + sp.triu(self.P, 1).T).tocsc()
-
-    def with_values(self, **values: np.ndarray) -> QPData:
-        """A copy with some of q, l, u, Px (P values, CSC order), Ax (A values) replaced."""
-        P, A = self.P.copy(), self.A.copy()
-        if "Px" in values:
-            P.data = np.array(values.pop("Px"), dtype=float)
-        if "Ax" in values:
-            A.data = np.array(values.pop("Ax"), dtype=float)
-        vec = {k: np.array(values.pop(k, getattr(self, k)), dtype=float) for k in "qlu"}
-        if values:
-            raise InputError(f"QPData.with_values: unknown fields {sorted(values)}")
-        return QPData(P, vec["q"], A, vec["l"], vec["u"])
-
-
+# ------------------------------------------------------------------------------ recording
 @dataclass(frozen=True, eq=False)
 class QPSolve:
-    """One solve of the tapped solver: the QP as it stood, what was updated since the previous
-    solve, the warm start given (or None), and Python OSQP's answer."""
+    """One solve of a recorded solver: the QP as it stood, what was updated since the previous
+    solve, the warm start given (or None), and the solver's answer."""
 
     qp: QPData
     update_P: bool
@@ -123,32 +92,45 @@ class QPSolve:
     iterations: int
 
 
-@dataclass(eq=False)
-class QPTap:
-    """What one OSQP instance was given: its setup, its settings and every solve."""
+class QPRecorder:
+    """A solver factory that records what its solver is given: ``MPC(..., solver_factory=rec)``.
 
-    setup: QPData | None = None
-    settings: dict[str, Any] = field(default_factory=dict)
-    solves: list[QPSolve] = field(default_factory=list)
-    robot: Robot | None = None
-    horizon: int | None = None
-    _cur: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    _pending: dict[str, Any] = field(default_factory=dict, repr=False)
+    Each call (the MPC makes one solver per ``reset``) returns a :class:`RecordingSolver` around
+    a new ``factory()`` instance (default ``osqp.OSQP``) and starts a new record: ``setup`` (the
+    QP and settings the solver was set up with, a :class:`QPData`), then one :class:`QPSolve`
+    per ``solve`` in ``solves``. It is an explicit dependency of the one MPC it is given to:
+    nothing else is affected. One recorder records one solver at a time; a call made through a
+    solver it made earlier raises :class:`CodegenError`. Not for sharing between threads.
+    """
 
-    def _on_setup(self, P, q, A, l, u, settings: dict[str, Any]) -> None:  # noqa: E741
-        P = sp.csc_matrix(P, dtype=float, copy=True)
-        if sp.tril(P, -1).nnz:
-            P = sp.triu(P, format="csc")
-        A = sp.csc_matrix(A, dtype=float, copy=True)
-        P.sort_indices()
-        A.sort_indices()
-        self.setup = QPData(P, _vec(q), A, _clip(l), _clip(u))
-        self.settings = dict(settings)
-        self._cur = {"q": self.setup.q, "l": self.setup.l, "u": self.setup.u}
-        self._cur.update(Px=P.data.copy(), Ax=A.data.copy())
+    def __init__(self, factory: Callable[[], Any] | None = None) -> None:
+        self.factory = osqp.OSQP if factory is None else factory
+        self.setup: QPData | None = None
+        self.solves: list[QPSolve] = []
+        self._owner: RecordingSolver | None = None
+        self._cur: dict[str, np.ndarray] = {}
+        self._pending: dict[str, Any] = {}
+
+    def __call__(self) -> RecordingSolver:
+        solver = RecordingSolver(self.factory(), self)
+        self._owner, self.setup, self.solves = solver, None, []
+        self._cur, self._pending = {}, {}
+        return solver
+
+    def _check(self, solver: RecordingSolver) -> None:
+        if solver is not self._owner:
+            raise CodegenError(
+                "QPRecorder: a call through a solver made before the latest one (one recorder "
+                "records one solver: give each MPC its own recorder)"
+            )
+
+    def _on_setup(self, solver, P, q, A, l, u, settings: dict[str, Any]) -> None:  # noqa: E741
+        self.setup = QPData.make(P, q, A, _clip(l), _clip(u), settings=settings)
+        qp = self.setup
+        self._cur = {"q": qp.q, "l": qp.l, "u": qp.u, "Px": qp.P.data, "Ax": qp.A.data}
         self._pending = {}
 
-    def _on_update(self, kw: dict[str, Any]) -> None:
+    def _on_update(self, solver, kw: dict[str, Any]) -> None:
         for key in ("q", "l", "u"):
             if kw.get(key) is not None:
                 self._cur[key] = _vec(kw[key]) if key == "q" else _clip(kw[key])
@@ -161,10 +143,10 @@ class QPTap:
             self._cur[mat] = vals
             self._pending[mat] = True
 
-    def _on_warm(self, x, y) -> None:
+    def _on_warm(self, solver, x, y) -> None:
         self._pending["warm"] = (None if x is None else _vec(x), None if y is None else _vec(y))
 
-    def _on_solve(self, res) -> None:
+    def _on_solve(self, solver, res) -> None:
         c = self._cur
         qp = self.setup.with_values(q=c["q"], l=c["l"], u=c["u"], Px=c["Px"], Ax=c["Ax"])
         wx, wy = self._pending.get("warm", (None, None))
@@ -184,6 +166,39 @@ class QPTap:
         self._pending = {}
 
 
+class RecordingSolver:
+    """An OSQP-like solver that forwards every call to ``inner`` and records it in ``recorder``
+    (made by :class:`QPRecorder`; other attributes are the inner solver's)."""
+
+    def __init__(self, inner: Any, recorder: QPRecorder) -> None:
+        self.inner, self.recorder = inner, recorder
+
+    def setup(self, P, q, A, l, u, **settings: Any) -> None:  # noqa: E741
+        self.recorder._check(self)
+        self.inner.setup(P, q, A, l, u, **settings)
+        self.recorder._on_setup(self, P, q, A, l, u, settings)
+
+    def update(self, **kwargs: Any) -> None:
+        self.recorder._check(self)
+        self.inner.update(**kwargs)
+        self.recorder._on_update(self, kwargs)
+
+    def warm_start(self, x=None, y=None):
+        self.recorder._check(self)
+        out = self.inner.warm_start(x=x, y=y)
+        self.recorder._on_warm(self, x, y)
+        return out
+
+    def solve(self, *args: Any, **kwargs: Any):
+        self.recorder._check(self)
+        res = self.inner.solve(*args, **kwargs)
+        self.recorder._on_solve(self, res)
+        return res
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
 def _vec(v) -> np.ndarray:
     return np.array(v, dtype=float).ravel()
 
@@ -191,83 +206,6 @@ def _vec(v) -> np.ndarray:
 def _clip(v) -> np.ndarray:
     """Bounds as the OSQP wrapper passes them on: infinities clipped to +/-OSQP_INFTY."""
     return np.clip(_vec(v), -OSQP_INFTY, OSQP_INFTY)
-
-
-def _tapped_class(created: list) -> type:
-    class TappedOSQP(osqp.OSQP):
-        """osqp.OSQP that records what it is given (see :class:`QPTap`), then forwards."""
-
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            super().__init__(*args, **kwargs)
-            self.tap = QPTap()
-            created.append(self)
-
-        def setup(self, P, q, A, l, u, **settings: Any) -> None:  # noqa: E741
-            super().setup(P, q, A, l, u, **settings)
-            self.tap._on_setup(P, q, A, l, u, settings)
-
-        def update(self, **kwargs: Any) -> None:
-            super().update(**kwargs)
-            self.tap._on_update(kwargs)
-
-        def warm_start(self, x=None, y=None):
-            out = super().warm_start(x=x, y=y)
-            self.tap._on_warm(x, y)
-            return out
-
-        def solve(self, *args: Any, **kwargs: Any):
-            res = super().solve(*args, **kwargs)
-            self.tap._on_solve(res)
-            return res
-
-    return TappedOSQP
-
-
-_PATCH_LOCK = threading.Lock()
-
-
-def tap_mpc(mpc: Any, model: Robot, reference: Any, dt: float, load: Any = None) -> QPTap:
-    """``mpc.reset(model, reference, dt, load)`` with its OSQP instance tapped.
-
-    Returns the :class:`QPTap` of the MPC's QP solver: ``tap.setup`` (the QP at reset) and
-    ``tap.settings`` at once, then one :class:`QPSolve` in ``tap.solves`` per ``mpc.step``.
-    ``osqp.OSQP`` is replaced by the recording subclass only during ``reset`` (under a lock);
-    instances other OSQP users create meanwhile behave exactly as usual.
-
-    Raises:
-        CodegenError: no OSQP instance set up during reset matches ``mpc.qp_matrices()``.
-    """
-    created: list = []
-    with _PATCH_LOCK:
-        original = osqp.OSQP
-        osqp.OSQP = _tapped_class(created)
-        try:
-            mpc.reset(model, reference, dt, load)
-        finally:
-            osqp.OSQP = original
-    ref = mpc.qp_matrices()
-    hits = [s.tap for s in created if s.tap.setup is not None and _same_qp(s.tap.setup, ref)]
-    if len(hits) != 1:
-        raise CodegenError(
-            f"tap_mpc: {len(hits)} of the {len(created)} OSQP instances set up during "
-            f"{type(mpc).__name__}.reset match its qp_matrices() (expected exactly one)"
-        )
-    tap = hits[0]
-    tap.robot, tap.horizon = model, int(ref["horizon"])
-    return tap
-
-
-def _same_qp(qp: QPData, ref: dict[str, Any]) -> bool:
-    def same(a: sp.csc_matrix, b: Any) -> bool:
-        b = sp.csc_matrix(b)
-        return (
-            a.shape == b.shape
-            and np.array_equal(a.indptr, b.indptr)
-            and np.array_equal(a.indices, b.indices)
-            and np.array_equal(a.data, b.data)
-        )
-
-    return same(qp.P, ref["P"]) and same(qp.A, ref["A"])
 
 
 # ------------------------------------------------------------------------------ generation
@@ -300,31 +238,35 @@ class MpcQpResult:
 
 
 def write_mpc_qp(
-    tap: QPTap, folder: str | Path, *, settings: dict[str, Any] | None = None
+    mpc: MPC, folder: str | Path, *, settings: dict[str, Any] | None = None
 ) -> MpcQpResult:
-    """Generate the C solver of a tapped MPC's QP into ``folder`` (see the module docstring).
+    """Generate the C solver of an MPC's QP into ``folder`` (see the module docstring).
 
     Args:
-        tap: from :func:`tap_mpc` (its setup data, settings, rig and horizon are used).
+        mpc: an :class:`~wdpss_opt.control.mpc.MPC` after ``reset``; its ``qp_data()`` (the QP
+            at reset, with its settings and horizon) and its model's geometry are used.
         folder: output folder (created; files of the same names are overwritten).
-        settings: OSQP settings that override the recorded ones (e.g. ``eps_abs``).
+        settings: OSQP settings that override the MPC's (e.g. ``eps_abs``).
 
     Raises:
-        CodegenError: OSQP's code generation failed, or the folder cannot be written.
+        CodegenError: the MPC has not been reset, OSQP's code generation failed, or the folder
+        cannot be written.
     """
-    if tap.setup is None or tap.robot is None or tap.horizon is None:
-        raise CodegenError("write_mpc_qp: the tap holds no MPC setup (use tap_mpc first)")
-    qp = tap.setup
-    opts = {**tap.settings, **(settings or {}), "verbose": False}
+    if getattr(mpc, "model", None) is None:
+        raise CodegenError("write_mpc_qp: the MPC holds no QP (reset it first)")
+    qp = mpc.qp_data()
+    if qp.horizon is None or qp.n_wires is None:
+        raise CodegenError("write_mpc_qp: the QP data is not an MPC's (no horizon)")
+    opts = {**qp.settings, **(settings or {}), "verbose": False}
     osqp_texts = _osqp_sources(qp, opts)
     texts = {"osqp/" + name: text for name, text in osqp_texts.items()}
-    texts["mpc_qp.h"] = _render_header(tap, opts)
+    texts["mpc_qp.h"] = _render_header(qp, mpc.model.geometry, opts)
     texts["mpc_qp_driver.c"] = template("mpc_qp_driver.c")
     texts["malloc_count.h"] = template("malloc_count.h")
     texts["Makefile"] = _render_makefile(sorted(texts))
-    texts["README.md"] = _render_readme(tap)
+    texts["README.md"] = _render_readme(qp, mpc.model.geometry)
     out = write_files(Path(folder), texts)
-    return MpcQpResult(out, tuple(sorted(texts)), qp.n, qp.m, qp.P.nnz, qp.A.nnz, tap.horizon, opts)
+    return MpcQpResult(out, tuple(sorted(texts)), qp.n, qp.m, qp.P.nnz, qp.A.nnz, qp.horizon, opts)
 
 
 def generate_mpc_qp(
@@ -337,7 +279,7 @@ def generate_mpc_qp(
     **mpc_options: Any,
 ) -> MpcQpResult:
     """The C solver of the MPC's QP for a rig: ``MPC(horizon, **mpc_options)`` reset to hold
-    the home pose at ``rate`` Hz, tapped (:func:`tap_mpc`) and written (:func:`write_mpc_qp`).
+    the home pose at ``rate`` Hz, its QP description written (:func:`write_mpc_qp`).
 
     The generated workspace starts from that QP; a controller updates q, l, u and the values
     of A (and P) each period. Same geometry, horizon, rate and options: byte-identical files.
@@ -346,15 +288,12 @@ def generate_mpc_qp(
         GeometryError: invalid geometry file. InputError: bad horizon, rate or MPC option.
         CodegenError: generation failed or the folder cannot be written.
     """
-    from ..control.mpc import MPC
-    from ..control.reference import SetPoint
-
     robot = as_robot(problem)
     check_horizon(horizon, rate)
     mpc = MPC(horizon=horizon, **mpc_options)
     dt = 1.0 / float(rate)
-    tap = tap_mpc(mpc, robot, SetPoint(robot.home, 10 * dt), dt)
-    return write_mpc_qp(tap, folder, settings=settings)
+    mpc.reset(robot, SetPoint(robot.home, 10 * dt), dt)
+    return write_mpc_qp(mpc, folder, settings=settings)
 
 
 def check_horizon(horizon: Any, rate: Any = 1000.0) -> None:
@@ -373,7 +312,7 @@ def _osqp_sources(qp: QPData, settings: dict[str, Any]) -> dict[str, str]:
     """OSQP's generated C (relative path -> text), generation time removed."""
     solver = osqp.OSQP()
     try:
-        solver.setup(qp.P, qp.q, qp.A, qp.l, qp.u, **settings)
+        solver.setup(qp.P, qp.q, qp.A, _clip(qp.l), _clip(qp.u), **settings)
     except (ValueError, TypeError, osqp.OSQPException) as exc:
         raise CodegenError(f"OSQP setup of the MPC's QP failed: {exc}") from None
     texts: dict[str, str] = {}
@@ -412,28 +351,22 @@ def _settings_text(settings: dict[str, Any]) -> str:
     return ", ".join(f"{k} {settings[k]!r}" for k in keys) or "OSQP defaults"
 
 
-def _render_header(tap: QPTap, settings: dict[str, Any]) -> str:
-    import textwrap
-
-    qp, g = tap.setup, tap.robot.geometry
-    n_wires = tap.robot.n_wires
-    du0 = 12 * (tap.horizon + 1)
+def _render_header(qp: QPData, g: Geometry, settings: dict[str, Any]) -> str:
     settings_lines = textwrap.wrap(
         "Settings baked in (osqp_update_settings can change eps_abs, eps_rel, max_iter, "
         f"check_termination at run time): {_settings_text(settings)}",
         94,
     )
-    name = "".join(c if 32 <= ord(c) < 127 else "?" for c in g.name).replace("*/", "* /")
     repl = {
-        "@@GEOMETRY_NAME@@": name,
+        "@@GEOMETRY_NAME@@": comment_safe(g.name),
         "@@GEOMETRY_DIGEST@@": geometry_digest(g),
-        "@@N_WIRES@@": str(n_wires),
-        "@@HORIZON@@": str(tap.horizon),
+        "@@N_WIRES@@": str(qp.n_wires),
+        "@@HORIZON@@": str(qp.horizon),
         "@@N@@": str(qp.n),
         "@@M@@": str(qp.m),
         "@@NNZ_P@@": str(qp.P.nnz),
         "@@NNZ_A@@": str(qp.A.nnz),
-        "@@DU0@@": str(du0),
+        "@@DU0@@": str(qp.du0),
         "@@PREFIX@@": PREFIX,
         "@@OSQP_VERSION@@": str(getattr(osqp, "__version__", "1.x")),
         "@@SETTINGS@@": "\n * ".join(settings_lines),
@@ -459,11 +392,10 @@ def _render_makefile(names: list[str]) -> str:
     )
 
 
-def _render_readme(tap: QPTap) -> str:
-    g, qp = tap.robot.geometry, tap.setup
+def _render_readme(qp: QPData, g: Geometry) -> str:
     return "\n".join(
         [
-            f"# The MPC's QP in C (horizon {tap.horizon})",
+            f"# The MPC's QP in C (horizon {qp.horizon})",
             "",
             f"Generated by `wdpss_opt.codegen.mpc_qp` for the rig `{geometry_digest(g)}`; "
             "regenerate rather than edit.",
@@ -601,19 +533,18 @@ def time_mpc_qp(
 
 
 def replay_python(
-    tap: QPTap,
+    qp: QPData,
     solves: Sequence[QPSolve | QPData],
     *,
     settings: dict[str, Any] | None = None,
     warm_start: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The driver's sequence in Python OSQP: a fresh instance set up like the tapped one
-    (settings overridden by ``settings``), then per solve the same updates (vectors, then the
+    """The driver's sequence in Python OSQP: a fresh instance set up with ``qp`` and its
+    settings (overridden by ``settings``), then per solve the same updates (vectors, then the
     flagged matrices; both for a bare QPData), the warm start and ``solve``. Returns
     (x, y, status_val, iterations), one row per solve."""
-    qp = tap.setup
     solver = osqp.OSQP()
-    solver.setup(qp.P, qp.q, qp.A, qp.l, qp.u, **{**tap.settings, **(settings or {})})
+    solver.setup(qp.P, qp.q, qp.A, qp.l, qp.u, **{**qp.settings, **(settings or {})})
     xs, ys, st, it = [], [], [], []
     for s in solves:
         full = isinstance(s, QPData)

@@ -22,6 +22,8 @@ import numpy as np
 
 from ..control import gain_matrix, paper_pd_function
 from ..model import Robot
+from .common import template
+from .ctext import function_doc, prototype, wrapper_source
 from .functions import PREFIX, CFunction, Port, check_ports, dense_copy
 
 #: Default gains, those of :class:`wdpss_opt.control.PaperPD` (translation, rotation):
@@ -76,16 +78,12 @@ def _gain_text(K: np.ndarray) -> str:
 
 def pd_header(pd: CFunction, sizes: dict[str, int]) -> str:
     """Header text of the PD step (CasADi part and full step)."""
-    from .generate import _prototype, function_doc, template
-
-    law = function_doc(pd, "wdpss_pd_law", sizes) + "\n" + _prototype("wdpss_pd_law", pd)
+    law = function_doc(pd, "wdpss_pd_law", sizes) + "\n" + prototype("wdpss_pd_law", pd)
     text = template("pd_step.h.in").replace("@@PD_LAW_DOC@@", law)
     return text.replace("@@N@@", str(pd.outputs[0].rows))
 
 
 def pd_source(pd: CFunction) -> str:
     """C source of the PD wrappers (CasADi part and the full step)."""
-    from .generate import template, wrapper_source
-
     n = pd.outputs[0].rows
     return wrapper_source(pd, "wdpss_pd_law") + template("pd_step.c.in").replace("@@N@@", str(n))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..codegen import build, generate, pd_function
-from ..codegen.generate import as_robot
+from ..codegen.common import as_robot
 from ..codegen.pd import DEFAULT_KP, DEFAULT_KV
 
 

@@ -27,14 +27,27 @@ tensions are evaluated exactly there each period (both are affine in tau), so th
 tensions are the model's, not a linearisation's. If OSQP does not converge within ``max_iter``,
 its last iterate (or the LQR law ``u_ref,0 - K dx_0`` if it has none) is projected onto the exact
 tension limits at the measured state (a small QP), so the limits hold anyway; ``status`` says so.
+
+The QP as a description. ``qp_data()`` returns the QP the solver was set up with at ``reset``
+(:class:`QPData`: P, q, A, l, u, the OSQP settings, the horizon and the index maps),
+``qp_updates`` says which of its data each period changes (:class:`QPUpdates`) and
+``last_update`` holds what the last ``step`` gave the solver (:class:`QPUpdate`). Code generation
+(``wdpss_opt.codegen.mpc_qp``) reads these; it never intercepts the solver. The solver itself is
+made by ``solver_factory()`` (default ``osqp.OSQP``), called once per ``reset``; any object with
+OSQP's ``setup``, ``update``, ``warm_start`` and ``solve`` will do, e.g. a recording wrapper
+given to this one instance.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import casadi as ca
 import numpy as np
+import osqp
 import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.optimize import lsq_linear
@@ -46,9 +59,156 @@ from ..signals import ControllerStatus
 from .base import Controller
 from .ctc import reference_actuation_many
 
-__all__ = ["MPC"]
+__all__ = ["MPC", "QPData", "QPUpdate", "QPUpdates"]
 
 _NX = 12
+
+
+def _frozen(v: Any) -> np.ndarray:
+    """A read-only float vector (a copy)."""
+    a = np.array(v, dtype=float).ravel()
+    a.setflags(write=False)
+    return a
+
+
+def _frozen_csc(M: Any, values: Any = None) -> sp.csc_matrix:
+    """A CSC copy with sorted indices whose arrays are read-only; ``values`` replace its data."""
+    M = sp.csc_matrix(M, dtype=float, copy=True)
+    M.sort_indices()
+    if values is not None:
+        data = np.array(values, dtype=float).ravel()
+        if data.shape != M.data.shape:
+            raise InputError(
+                f"QPData: {data.size} matrix values for a pattern of {M.data.size} entries"
+            )
+        M.data = data
+    for a in (M.data, M.indices, M.indptr):
+        a.setflags(write=False)
+    return M
+
+
+@dataclass(frozen=True, eq=False)
+class QPData:
+    """One QP in OSQP's form, ``min 1/2 z'Pz + q'z`` s.t. ``l <= A z <= u``, with its settings.
+
+    ``P`` is the upper triangle (CSC), ``A`` keeps the MPC's fixed sparsity pattern (explicit
+    zeros stored); their arrays and the vectors are read-only. For the MPC's QP,
+    ``z = (dx_0 .. dx_H, du_0 .. du_{H-1})`` and the rows are: 12 pinning ``dx_0``, ``12 H``
+    dynamics rows, ``n H`` tension rows. ``perm`` maps the MPC's COO assembly order of A's values
+    to CSC order (``A.data = coo[perm]``); ``horizon``, ``n_wires`` and ``perm`` are None for a
+    QP that is not the MPC's.
+    """
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    l: np.ndarray  # noqa: E741 - OSQP's name
+    u: np.ndarray
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    horizon: int | None = None
+    n_wires: int | None = None
+    perm: np.ndarray | None = None
+
+    @classmethod
+    def make(cls, P: Any, q: Any, A: Any, l: Any, u: Any, **kw: Any) -> QPData:  # noqa: E741
+        """Validated read-only copies (P reduced to its upper triangle if given in full)."""
+        P = sp.csc_matrix(P, dtype=float)
+        if sp.tril(P, -1).nnz:
+            P = sp.triu(P, format="csc")
+        P, A = _frozen_csc(P), _frozen_csc(A)
+        q, l, u = _frozen(q), _frozen(l), _frozen(u)  # noqa: E741
+        n, m = A.shape[1], A.shape[0]
+        if P.shape != (n, n) or q.shape != (n,) or l.shape != (m,) or u.shape != (m,):
+            raise InputError(
+                f"QPData: P {P.shape}, q {q.shape}, A {A.shape}, l {l.shape}, u {u.shape} "
+                "do not fit together"
+            )
+        settings = MappingProxyType(dict(kw.pop("settings", {})))
+        perm = kw.pop("perm", None)
+        if perm is not None:
+            perm = np.array(perm, dtype=np.int64)
+            perm.setflags(write=False)
+        return cls(P, q, A, l, u, settings, perm=perm, **kw)
+
+    @property
+    def n(self) -> int:
+        """Number of variables."""
+        return self.A.shape[1]
+
+    @property
+    def m(self) -> int:
+        """Number of constraint rows."""
+        return self.A.shape[0]
+
+    @property
+    def du0(self) -> int:
+        """Index of ``du_0`` in z (the first input's deviation; the MPC's QP only)."""
+        if self.horizon is None:
+            raise InputError("QPData.du0: not an MPC QP (no horizon)")
+        return _NX * (self.horizon + 1)
+
+    def full_P(self) -> sp.csc_matrix:
+        """The symmetric P from its stored upper triangle."""
+        return (self.P + sp.triu(self.P, 1).T).tocsc()
+
+    def with_values(self, **values: Any) -> QPData:
+        """A copy with some of q, l, u, Px (P values, CSC order), Ax (A values) replaced; the
+        pattern, settings and index maps are kept."""
+        P = _frozen_csc(self.P, values.pop("Px")) if "Px" in values else self.P
+        A = _frozen_csc(self.A, values.pop("Ax")) if "Ax" in values else self.A
+        vec = {k: _frozen(values.pop(k)) if k in values else getattr(self, k) for k in "qlu"}
+        if values:
+            raise InputError(f"QPData.with_values: unknown fields {sorted(values)}")
+        for k, size in (("q", self.n), ("l", self.m), ("u", self.m)):
+            if vec[k].shape != (size,):
+                raise InputError(f"QPData.with_values: {k} needs {size} values")
+        return QPData(
+            P, vec["q"], A, vec["l"], vec["u"], self.settings, self.horizon, self.n_wires, self.perm
+        )
+
+
+@dataclass(frozen=True)
+class QPUpdates:
+    """Which of the QP's data the MPC changes in its solver, and when: the sequence generated
+    code must reproduce.
+
+    Each period one ``update`` with ``every_period`` (``l``, ``u``: the measured deviation, the
+    exact first stage, the reference's defects and tension rows), joined on a refresh period by
+    ``on_refresh`` (``Ax``: all of A's values, same pattern, CSC order). A refresh happens at the
+    first step after ``reset`` and whenever the grid index has moved on by ``refresh_every``
+    periods (or backwards) since the last one. Then, when ``warm_start`` and a previous solution
+    exists, ``warm_start(x, y)`` with that solution shifted by one period; then ``solve``.
+    ``fixed`` (``P``, ``q``) are set at reset and never updated.
+    """
+
+    every_period: tuple[str, ...]
+    on_refresh: tuple[str, ...]
+    fixed: tuple[str, ...]
+    refresh_every: int
+    warm_start: bool
+
+
+@dataclass(frozen=True, eq=False)
+class QPUpdate:
+    """What one ``MPC.step`` gave its solver: the ``update`` call's data (``Ax`` None when the
+    matrix was not refreshed), then the warm start (None when there was none); read-only."""
+
+    grid_index: int
+    l: np.ndarray  # noqa: E741 - OSQP's name
+    u: np.ndarray
+    Ax: np.ndarray | None
+    warm_x: np.ndarray | None
+    warm_y: np.ndarray | None
+
+    @property
+    def refreshed(self) -> bool:
+        """True when A's values were updated in this step."""
+        return self.Ax is not None
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """The data given to ``update``, in the order of :class:`QPUpdates`."""
+        return ("l", "u", "Ax") if self.refreshed else ("l", "u")
 
 
 def _functions(robot) -> dict[str, ca.Function]:
@@ -143,6 +303,9 @@ class MPC(Controller):
         eps: OSQP absolute and relative tolerance; max_iter: OSQP iteration cap.
         lin_every: Jacobians are evaluated every lin_every periods along the reference and held
             in between (the reference moves little in a few ms); values and defects every period.
+        solver_factory: called with no arguments once per ``reset`` to make the QP solver
+            (default ``osqp.OSQP``); the object needs OSQP's ``setup``, ``update``,
+            ``warm_start`` and ``solve(raise_error=False)``.
     """
 
     name = "mpc"
@@ -156,8 +319,11 @@ class MPC(Controller):
         eps: float = 1e-4,
         max_iter: int = 400,
         lin_every: int = 5,
+        solver_factory: Callable[[], Any] = osqp.OSQP,
     ) -> None:
         super().__init__()
+        if not callable(solver_factory):
+            raise InputError(f"MPC: solver_factory must be callable, got {solver_factory!r}")
         if int(horizon) != horizon or horizon < 1:
             raise InputError(f"MPC: horizon must be a whole number >= 1, got {horizon}")
         qv = np.asarray(q, dtype=float)
@@ -171,6 +337,9 @@ class MPC(Controller):
         if int(lin_every) != lin_every or lin_every < 1:
             raise InputError(f"MPC: lin_every must be a whole number >= 1, got {lin_every}")
         self.lin_every = int(lin_every)
+        self.solver_factory = solver_factory
+        self.last_update: QPUpdate | None = None
+        self._qp: QPData | None = None
 
     # ------------------------------------------------------------------ setup
     def _setup(self) -> None:
@@ -186,6 +355,7 @@ class MPC(Controller):
         self._eval_tu = FastFunction(_functions(self.model)["tu"])
         self._z = self._y = None
         self._j_matrix = None
+        self.last_update = None
 
     def _linearise(self, K: int) -> None:
         m, dt, ref = self.model, self.dt, self.reference
@@ -224,8 +394,6 @@ class MPC(Controller):
         self._dv, self._dq = dv, dq
 
     def _build_qp(self) -> None:
-        import osqp
-
         H, n = self.H, self.n
         nxv = _NX * (H + 1)
         nz = nxv + n * H
@@ -263,24 +431,37 @@ class MPC(Controller):
         blocks += [sp.eye(n, format="csc") * self.r] * H
         P = sp.triu(sp.block_diag(blocks, format="csc"), format="csc")
         lb, ub = self._bounds(0, np.zeros(_NX))
-        self._osqp = osqp.OSQP()
-        self._osqp.setup(
+        self._P = P
+        self._M = M
+        self._qp = QPData.make(
             P,
             np.zeros(nz),
             M,
             lb,
             ub,
-            verbose=False,
-            warm_starting=True,
-            polishing=False,
-            eps_abs=self.eps,
-            eps_rel=self.eps,
-            max_iter=self.max_iter,
-            check_termination=5,
-            adaptive_rho=True,
+            settings=self._settings(),
+            horizon=H,
+            n_wires=n,
+            perm=self._perm,
         )
-        self._P = P
-        self._M = M
+        qp = self._qp
+        self._solver = self.solver_factory()
+        # The solver gets its own matrices: OSQP's wrapper keeps the objects it is set up with
+        # and rebinds their ``data`` on every matrix update.
+        self._solver.setup(qp.P.copy(), qp.q, qp.A.copy(), qp.l, qp.u, **qp.settings)
+
+    def _settings(self) -> dict[str, Any]:
+        """The OSQP settings of the MPC's solver."""
+        return {
+            "verbose": False,
+            "warm_starting": True,
+            "polishing": False,
+            "eps_abs": self.eps,
+            "eps_rel": self.eps,
+            "max_iter": self.max_iter,
+            "check_termination": 5,
+            "adaptive_rho": True,
+        }
 
     def _assemble(self, j: int) -> None:
         """COO values of the constraint matrix for the horizon starting at grid index j."""
@@ -355,13 +536,22 @@ class MPC(Controller):
             self._assemble(j)
             self._j_matrix = j
         lb, ub = self._bounds(j, dx0, f0, t0)
+        lb.setflags(write=False)
+        ub.setflags(write=False)
+        Ax = wx = wy = None
         if refresh:
-            self._osqp.update(Ax=self._coo[self._perm], l=lb, u=ub)
+            Ax = self._coo[self._perm]
+            Ax.setflags(write=False)
+            self._solver.update(Ax=Ax, l=lb, u=ub)
         else:
-            self._osqp.update(l=lb, u=ub)
+            self._solver.update(l=lb, u=ub)
         if self._z is not None:
-            self._osqp.warm_start(x=self._shift(self._z), y=self._shift_dual(self._y))
-        res = self._osqp.solve(raise_error=False)
+            wx, wy = self._shift(self._z), self._shift_dual(self._y)
+            wx.setflags(write=False)
+            wy.setflags(write=False)
+            self._solver.warm_start(x=wx, y=wy)
+        self.last_update = QPUpdate(j, lb, ub, Ax, wx, wy)
+        res = self._solver.solve(raise_error=False)
         self.iterations = int(res.info.iter)
         z = np.asarray(res.x, dtype=float)
         nxv = self._dims[2]
@@ -425,9 +615,35 @@ class MPC(Controller):
         us = np.vstack([us[1:], us[-1:]])
         return np.r_[xs.ravel(), us.ravel()]
 
+    # ------------------------------------------------------------------ the QP as data
+    def qp_data(self, *, current: bool = False) -> QPData:
+        """The QP as a description (:class:`QPData`, read-only).
+
+        By default the QP the solver was set up with at ``reset`` (A at grid 0, ``dx_0 = 0``);
+        with ``current=True`` the QP as the solver holds it after the last ``step`` (that step's
+        ``l``, ``u`` and the latest A values). Raises InputError before ``reset``.
+        """
+        if self._qp is None:
+            raise InputError("MPC.qp_data: the MPC has no QP before reset")
+        upd = self.last_update
+        if not current or upd is None:
+            return self._qp
+        return self._qp.with_values(l=upd.l, u=upd.u, Ax=self._coo[self._perm])
+
+    @property
+    def qp_updates(self) -> QPUpdates:
+        """Which QP data each period changes (see :class:`QPUpdates`)."""
+        return QPUpdates(
+            every_period=("l", "u"),
+            on_refresh=("Ax",),
+            fixed=("P", "q"),
+            refresh_every=self.lin_every,
+            warm_start=True,
+        )
+
     def qp_matrices(self) -> dict[str, Any]:
-        """The QP's fixed-pattern matrices (P upper, constraint matrix M at grid 0) and sizes,
-        for code generation (e.g. OSQP's ``codegen``)."""
+        """The QP's fixed-pattern matrices (P upper, constraint matrix M at grid 0) and sizes;
+        :meth:`qp_data` gives the whole QP with its settings."""
         nz, ncon, nxv = self._dims
         return {
             "P": self._P,
