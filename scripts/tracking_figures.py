@@ -33,12 +33,16 @@ ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
 
 
-def _table_runs(path: Path, out: Path, tag: str, results: dict[str, Any]) -> None:
+#: Seconds simulated per run in the quick form (CI): every part runs, nothing is long.
+QUICK_DURATION = 0.3
+
+
+def _table_runs(path: Path, out: Path, tag: str, results: dict[str, Any], quick: bool) -> None:
     setup = load_tracking(path)
     runs = {}
     for name in setup.controllers:
         t0 = time.perf_counter()
-        runs[name] = run(setup, name)
+        runs[name] = run(setup, name, duration=QUICK_DURATION if quick else None)
         s = summarise(runs[name], setup.reference)
         s["wall_s"] = time.perf_counter() - t0
         results.setdefault(tag, {})[name] = s
@@ -46,21 +50,22 @@ def _table_runs(path: Path, out: Path, tag: str, results: dict[str, Any]) -> Non
             f"  {tag} {name}: max {s['max_attack_error_deg']:.3g} deg, slack "
             f"{s['slack_events']}, limits {s['within_limits']}, {s['wall_s']:.1f} s"
         )
-    tab = table1(runs, setup.reference)
-    results[tag]["table1"] = tab.format()
-    print(tab.format())
-    plot_table1(tab, out / f"tracking_{tag}_table1.png", f"Table 1, {setup.name}")
+    if not quick:  # Table 1 needs the whole sweep
+        tab = table1(runs, setup.reference)
+        results[tag]["table1"] = tab.format()
+        print(tab.format())
+        plot_table1(tab, out / f"tracking_{tag}_table1.png", f"Table 1, {setup.name}")
     plot_errors(runs, out / f"tracking_{tag}_errors.png", setup.name)
     plot_tensions(runs, out / f"tracking_{tag}_tensions.png", f"Plant tensions, {setup.name}")
     for name in ("mpc",):
         plot_run(runs[name], out / f"tracking_{tag}_{name}_run.png", f"{name}: {setup.name}")
 
 
-def _sweep_runs(path: Path, out: Path, tag: str, results: dict[str, Any]) -> None:
+def _sweep_runs(path: Path, out: Path, tag: str, results: dict[str, Any], quick: bool) -> None:
     setup = load_tracking(path)
     runs = {}
     for name in setup.controllers:
-        runs[name] = run(setup, name)
+        runs[name] = run(setup, name, duration=QUICK_DURATION if quick else None)
         s = summarise(runs[name])
         results.setdefault(tag, {})[name] = s
         print(
@@ -72,10 +77,10 @@ def _sweep_runs(path: Path, out: Path, tag: str, results: dict[str, Any]) -> Non
 
 
 def _gain(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
-    scales = [0.01, 0.1, 1.0, 10.0] if quick else [0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0]
+    scales = [0.1, 1.0] if quick else [0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0]
     series = {}
     for tag, path in [("nominal", "track_paper.toml"), ("1 mm + noise", "track_paper_robust.toml")]:
-        rows = gain_curve(PROBLEMS / path, scales, executor=ex)
+        rows = gain_curve(PROBLEMS / path, scales, executor=ex, duration=_dur(quick))
         kp = 100.0 * np.array([r["tag"] for r in rows])
         series[f"paper PD, {tag}: max"] = (
             kp,
@@ -99,10 +104,15 @@ def _gain(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
 
 
 def _attach(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
-    errs = [0.0, 1.0, 10.0] if quick else [0.0, 0.3, 1.0, 3.0, 10.0]
+    errs = [0.0, 1.0] if quick else [0.0, 0.3, 1.0, 3.0, 10.0]
     ctrls = ("paper-pd", "ctc") if quick else ("paper-pd", "ctc", "mpc")
     rows = attachment_curve(
-        PROBLEMS / "track_paper.toml", errs, seeds=2 if quick else 3, controllers=ctrls, executor=ex
+        PROBLEMS / "track_paper.toml",
+        errs,
+        seeds=1 if quick else 3,
+        controllers=ctrls,
+        executor=ex,
+        duration=_dur(quick),
     )
     results["attachment_curve"] = rows
     series = {}
@@ -124,9 +134,11 @@ def _attach(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
 
 
 def _noise(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
-    levels = [0.01, 0.1, 1.0] if quick else [0.003, 0.01, 0.03, 0.1, 0.3, 1.0]
-    ctrls = ("paper-pd", "ctc", "mpc")
-    rows = noise_curve(PROBLEMS / "track_paper.toml", levels, controllers=ctrls, executor=ex)
+    levels = [0.1, 1.0] if quick else [0.003, 0.01, 0.03, 0.1, 0.3, 1.0]
+    ctrls = ("paper-pd", "ctc") if quick else ("paper-pd", "ctc", "mpc")
+    rows = noise_curve(
+        PROBLEMS / "track_paper.toml", levels, controllers=ctrls, executor=ex, duration=_dur(quick)
+    )
     results["noise_curve"] = rows
     series = {
         c: (
@@ -146,7 +158,7 @@ def _noise(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
 
 
 def _mc(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
-    n = 4 if quick else 16
+    n = 2 if quick else 16
     allrows = {}
     for c in ("ctc", "mpc", "paper-pd"):
         rows = monte_carlo(
@@ -157,6 +169,7 @@ def _mc(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
             attitude_noise_deg=0.05,
             position_noise_mm=0.1,
             executor=ex,
+            duration=_dur(quick),
         )
         allrows[c] = rows
         e = np.array([r["max_attack_error_deg"] for r in rows])
@@ -181,10 +194,18 @@ def _mc(out: Path, results: dict, ex: Executor | None, quick: bool) -> None:
     save(fig, out / "tracking_monte_carlo.png")
 
 
+def _dur(quick: bool) -> float | None:
+    return QUICK_DURATION if quick else None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default=str(ROOT / "docs" / "img"))
-    ap.add_argument("--quick", action="store_true")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"CI form: every part, {QUICK_DURATION} s per run, fewest cases (no Table 1)",
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument(
         "--only", nargs="*", help="subset: table robust large wind windbias gain attach noise mc"
@@ -202,15 +223,15 @@ def main(argv: list[str] | None = None) -> int:
     ex = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
     try:
         if "table" in todo:
-            _table_runs(PROBLEMS / "track_paper.toml", out, "nominal", results)
+            _table_runs(PROBLEMS / "track_paper.toml", out, "nominal", results, args.quick)
         if "robust" in todo:
-            _table_runs(PROBLEMS / "track_paper_robust.toml", out, "robust", results)
+            _table_runs(PROBLEMS / "track_paper_robust.toml", out, "robust", results, args.quick)
         if "large" in todo:
-            _sweep_runs(PROBLEMS / "track_large_attack.toml", out, "large", results)
+            _sweep_runs(PROBLEMS / "track_large_attack.toml", out, "large", results, args.quick)
         if "wind" in todo:
-            _sweep_runs(PROBLEMS / "track_wind.toml", out, "wind", results)
+            _sweep_runs(PROBLEMS / "track_wind.toml", out, "wind", results, args.quick)
         if "windbias" in todo:
-            _sweep_runs(PROBLEMS / "track_wind_bias.toml", out, "wind_bias", results)
+            _sweep_runs(PROBLEMS / "track_wind_bias.toml", out, "wind_bias", results, args.quick)
         if "gain" in todo:
             _gain(out, results, ex, args.quick)
         if "attach" in todo:

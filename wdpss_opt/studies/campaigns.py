@@ -164,9 +164,11 @@ def gain_curve(
     controller: str = "paper-pd",
     executor: Executor | None = None,
     progress: bool = True,
+    duration: float | None = None,
 ) -> list[dict[str, Any]]:
     """The paper's first claim: error against gain. K_P scaled by s, K_v by sqrt(s) (constant
-    damping ratio), everything else as in the setup."""
+    damping ratio), everything else as in the setup. ``duration`` (s) shortens every run (None:
+    the whole reference); the same holds for the other curves."""
     base = load_tracking(setup_path)
     o = base.options.get(controller, {})
     kp0 = np.asarray(o.get("kp", (400.0, 100.0)), dtype=float)
@@ -175,6 +177,7 @@ def gain_curve(
         {
             "setup": str(setup_path),
             "controller": controller,
+            "duration": duration,
             "tag": float(s),
             "options": {"kp": (kp0 * s).tolist(), "kv": (kv0 * math.sqrt(s)).tolist()},
         }
@@ -190,6 +193,7 @@ def noise_curve(
     controllers: tuple[str, ...] = ("paper-pd",),
     executor: Executor | None = None,
     progress: bool = True,
+    duration: float | None = None,
 ) -> list[dict[str, Any]]:
     """The paper's measuring-accuracy remark: error against attitude noise (deg, per axis;
     position noise scaled alongside at 2 mm per degree)."""
@@ -197,6 +201,7 @@ def noise_curve(
         {
             "setup": str(setup_path),
             "controller": c,
+            "duration": duration,
             "tag": (c, float(a)),
             "sensor": {"attitude_noise": math.radians(a), "position_noise": 2e-3 * a, "seed": 7},
         }
@@ -214,12 +219,14 @@ def attachment_curve(
     controllers: tuple[str, ...] = ("paper-pd",),
     executor: Executor | None = None,
     progress: bool = True,
+    duration: float | None = None,
 ) -> list[dict[str, Any]]:
     """The paper's second claim: error against the structure-matrix (attachment) error."""
     cases = [
         {
             "setup": str(setup_path),
             "controller": c,
+            "duration": duration,
             "tag": (c, float(e), k),
             "model_error": {"attach_mm": float(e), "seed": 500 + k},
         }
