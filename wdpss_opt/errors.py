@@ -45,6 +45,15 @@ class TopologyError(WdpssError):
     """The geometry does not have the topology a closed-form method needs."""
 
 
+class UnknownSolverError(InputError):
+    """A solver name that no backend implements; ``valid`` lists the names that would work."""
+
+    def __init__(self, name: object, valid: list[str]) -> None:
+        self.name = name
+        self.valid = list(valid)
+        super().__init__(f"solver: unknown solver {name!r} (valid: {', '.join(valid)})")
+
+
 class InfeasibleError(WdpssError):
     """A request cannot be met; the message names the constraint that cannot be satisfied."""
 

@@ -39,8 +39,9 @@ class RangeEnd:
 
 
 @dataclass(frozen=True)
-class Sweep:
-    """Single-axis sweep: arrays indexed by angle."""
+class AxisRange:
+    """The feasible range along one attitude axis: arrays indexed by the angle swept (not to be
+    confused with :class:`wdpss_opt.scenario.Sweep`, the motion a planner plans)."""
 
     axis: str
     angles_deg: np.ndarray
@@ -85,7 +86,7 @@ class WorkspaceResult:
     t_min: np.ndarray
     t_max: np.ndarray
     home: np.ndarray
-    sweeps: dict[str, Sweep]
+    sweeps: dict[str, AxisRange]
     maps: dict[str, Map2D] = field(default_factory=dict)
 
     def ranges(self) -> dict[str, tuple[float, float] | None]:
@@ -197,7 +198,7 @@ def _bisect(ev: _Evaluator, home, axis: str, a: float, b: float, tol_deg: float)
     return a, b
 
 
-def _sweep(ev: _Evaluator, spec, home, axis: str, n: int, tol_deg: float) -> Sweep:
+def _sweep(ev: _Evaluator, spec, home, axis: str, n: int, tol_deg: float) -> AxisRange:
     ang = np.linspace(-np.pi / 2, np.pi / 2, n)
     P = np.tile(home, (n, 1))
     P[:, AXES[axis]] = ang
@@ -216,7 +217,7 @@ def _sweep(ev: _Evaluator, spec, home, axis: str, n: int, tol_deg: float) -> Swe
             bound = np.rad2deg(b)
             reason = _end_reason(ev, spec, _pose(home, {axis: a}), _pose(home, {axis: b}), bound)
             ends[side] = RangeEnd(float(bound), reason)
-    return Sweep(
+    return AxisRange(
         axis,
         np.rad2deg(ang),
         r["feasible"],

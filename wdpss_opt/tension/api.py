@@ -36,7 +36,7 @@ class TensionSolver:
     messages and may be None when ``include_gravity=False``.
 
     ``solver`` names the backend (:func:`~wdpss_opt.tension.registry.backend_names`; an unknown
-    name raises :class:`~wdpss_opt.tension.registry.UnknownSolverError` listing the valid ones).
+    name raises :class:`~wdpss_opt.errors.UnknownSolverError` listing the valid ones).
     With ``solver="osqp"`` the OSQP instance is set up on the first call and then only updated
     (``Ax``, ``l``, ``u``; same sparsity pattern) and warm-started from the previous pose.
     ``warm_start=False`` keeps the instance but starts every solve from zero; :meth:`reset`

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-from ..errors import InputError
+from ..errors import InputError, UnknownSolverError
 from .backend import Backend
 from .osqp_backend import OsqpBackend
 from .polygon import PolygonBackend
@@ -21,16 +21,6 @@ from .qpsolvers_backend import QpsolversBackend
 
 BACKENDS = MappingProxyType({"osqp": OsqpBackend, "polygon": PolygonBackend})
 """This package's own backends, name -> class (read-only)."""
-
-
-class UnknownSolverError(InputError):
-    """A tension solver name that is neither a backend of this package nor an installed
-    qpsolvers solver; ``valid`` lists the names that would work."""
-
-    def __init__(self, name: object, valid: list[str]) -> None:
-        self.name = name
-        self.valid = list(valid)
-        super().__init__(f"solver: unknown solver {name!r} (valid: {', '.join(valid)})")
 
 
 def backend_names() -> list[str]:
