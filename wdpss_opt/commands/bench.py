@@ -1,7 +1,9 @@
 """``wdpss-opt bench [--quick] [--json F] [--report DIR] [--only ...]``: run the benchmark suite.
 
 The benchmarks live in the source tree (``benchmarks/``), beside the package; this command finds
-them there (an editable install or a clone) and runs :func:`benchmarks.suite.main`.
+them there (an editable install or a clone) and runs :func:`benchmarks.suite.main`. After a
+non-editable install they are absent: the command then fails with one line ``error: bench needs
+the source tree ...`` (exit code 2, through :func:`wdpss_opt.cli.main`).
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ def run(args: argparse.Namespace) -> int:
     root = Path(__file__).resolve().parents[2]
     if not (root / "benchmarks" / "suite.py").exists():
         raise WdpssError(
-            f"benchmarks: not found beside the package ({root / 'benchmarks'}); the benchmark "
-            "suite ships with the source tree: run it from a clone (pip install -e .)"
+            "bench needs the source tree: the benchmark suite (benchmarks/) is not installed "
+            "with the package; run it from a clone of the repository after pip install -e . "
+            f"(looked for {root / 'benchmarks' / 'suite.py'})"
         )
     if str(root) not in sys.path:
         sys.path.insert(0, str(root))
