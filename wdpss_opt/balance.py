@@ -1,6 +1,6 @@
 """The rig as a wind-tunnel balance: aerodynamic wrench from measured tensions and pose.
 
-Statics with motion (``DESIGN.md``): ``A(X) t + w_grav(X) + w_aero + w_inertial = 0``, so
+Statics with motion (``docs/model.md``): ``A(X) t + w_grav(X) + w_aero + w_inertial = 0``, so
 
     w_aero = -(A(X) t + w_grav(X) + w_inertial(X, Xd, Xdd)) = w_wires(X, Xd, Xdd) - A(X) t
 

@@ -20,6 +20,8 @@ tension ``t`` and the winch force ``tau`` differ by ``f_act = M l_ddot + B l_dot
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .errors import InputError
@@ -62,17 +64,18 @@ def actuator_forces(robot, X, Xd, Xdd) -> np.ndarray:
     return robot.inverse_dynamics(X, Xd, Xdd)[1]
 
 
+@functools.cache
 def default_aero():
-    """The shipped aerodynamic model (F-15 1:40 tables), loaded once per process."""
-    global _AERO
-    if _AERO is None:
-        from .aero import AeroModel
+    """The shipped aerodynamic model (F-15 1:40 tables), loaded once per process.
 
-        _AERO = AeroModel.from_file(None)
-    return _AERO
+    The one process-wide object of the package (``docs/architecture.md``): immutable package
+    data, whose first evaluation fits its B-spline tables (about a second), so it is not
+    rebuilt per call. Pass your own :class:`~wdpss_opt.aero.AeroModel` as ``aero`` to use
+    other data.
+    """
+    from .aero import AeroModel
 
-
-_AERO = None
+    return AeroModel.from_file(None)
 
 
 def aero_wrench(X, wind_speed: float | np.ndarray, aero=None) -> np.ndarray:
