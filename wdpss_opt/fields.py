@@ -27,10 +27,14 @@ def frozen(a: Any) -> np.ndarray:
 def read_toml(path: str | Path, error: type[FileFieldError] = FileFieldError) -> dict:
     """Parse a TOML file; unreadable or invalid files raise ``error(path, "<file>", reason)``."""
     path = Path(path)
+    if path.is_dir():
+        raise error(path, "<file>", "is a folder, not a file")
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise error(path, "<file>", f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise error(path, "<file>", "not UTF-8 text") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

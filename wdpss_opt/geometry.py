@@ -17,6 +17,14 @@ import numpy as np
 
 from .errors import GeometryError, InputError
 from .fields import Fields, frozen, read_toml
+from .rotations import rot_zyx_np
+
+#: Largest coordinate magnitude accepted (m): joints, centre of mass, home position. A wind-tunnel
+#: rig measures metres; 1e6 m keeps every square, product and sum the model forms (lengths, moment
+#: arms, inertia about a point) about 1e290 below overflow, and still resolves 1e-10 m.
+COORDINATE_MAX = 1e6
+#: Shortest wire accepted at the home pose (m): below it the wire has no direction.
+WIRE_LENGTH_MIN = 1e-6
 
 _TOP_KEYS = {
     "name",
@@ -108,8 +116,6 @@ class Geometry:
         ``new_ref_body`` is the new reference point in the current body frame (m); axes stay.
         The home pose is moved so that it describes the same physical placement.
         """
-        from .rotations import rot_zyx_np
-
         d = np.asarray(new_ref_body, dtype=float)
         home = self.home.copy()
         home[:3] = home[:3] + rot_zyx_np(home[3:]) @ d
@@ -159,7 +165,10 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Geometry:
             ]
         ),
         source=source,
-        wire_names=tuple(str(w.get("name", f"wire {i + 1}")) for i, w in enumerate(wires)),
+        wire_names=tuple(
+            f.string(f"wires[{i}].name", w["name"]) if "name" in w else f"wire {i + 1}"
+            for i, w in enumerate(wires)
+        ),
         allow_repeated_wires=f.flag("allow_repeated_wires", data.get("allow_repeated_wires")),
     )
 
@@ -184,6 +193,30 @@ def _validate(g: Geometry) -> None:
     ]:
         if not np.all(np.isfinite(arr)):
             f.fail(name, "contains non-finite numbers")
+    for name, arr in [
+        *((f"wires[{i}].base", g.base[i]) for i in range(n)),
+        *((f"wires[{i}].attach", g.attach[i]) for i in range(n)),
+        ("platform.com", g.com),
+        ("home.position", g.home[:3]),
+    ]:
+        big = np.nonzero(np.abs(arr) > COORDINATE_MAX)[0]
+        if big.size:
+            f.fail(
+                name,
+                f"coordinate {arr[big[0]]:g} m is beyond +/-{COORDINATE_MAX:g} m "
+                "(the largest coordinate a rig description may use)",
+            )
+    if g.home.shape == (6,) and np.any(np.abs(g.home[3:]) > math.pi + 1e-12):
+        f.fail("home.attitude_deg", "angles must lie within +/-180 deg")
+    if g.home.shape == (6,):
+        P = g.home[:3] + g.attach @ rot_zyx_np(g.home[3:]).T
+        lengths = np.linalg.norm(g.base - P, axis=1)
+        for i in np.nonzero(lengths < WIRE_LENGTH_MIN)[0]:
+            f.fail(
+                f"wires[{i}]",
+                f"wire {i + 1} ({g.wire_names[i]}) has length {lengths[i]:.3g} m at the home pose "
+                f"(its model joint lies on its base joint; at least {WIRE_LENGTH_MIN:g} m needed)",
+            )
     for i in range(n if not g.allow_repeated_wires else 0):
         for j in range(i):
             if np.array_equal(g.base[i], g.base[j]) and np.array_equal(g.attach[i], g.attach[j]):
