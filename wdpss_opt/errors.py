@@ -37,6 +37,10 @@ class AeroDataError(FileFieldError):
     """An aerodynamic coefficient file is invalid."""
 
 
+class PlanFileError(FileFieldError):
+    """A saved plan (``.npz`` / ``.json``) is unreadable, truncated or inconsistent."""
+
+
 class KinematicsError(WdpssError):
     """Forward kinematics failed: lengths no pose can produce, or no convergence."""
 

@@ -31,6 +31,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from .errors import ScenarioError
@@ -97,6 +98,17 @@ _LIMITS = {
 }
 _SOLVER = {"name", "max_iter", "tol", "verbose", "options"}
 
+#: Highest collocation degree (CasADi's collocation points go up to 9).
+DEGREE_MAX = 9
+#: Shortest step of a fixed-duration phase (s): the planner's bound on free steps too.
+STEP_MIN = 1e-3
+#: Longest sweep (s), about 28 hours: longer is no wind-tunnel run, and its rates vanish below the
+#: solver's tolerances.
+DURATION_MAX = 1e5
+#: Highest wind speed (m/s): the quasi-steady, incompressible aerodynamic model and the low-speed
+#: tunnels it describes end well below the speed of sound.
+WIND_SPEED_MAX = 340.0
+
 
 def robot_for(path: str | Path, robots: dict[str, Robot] | None = None) -> Robot:
     """The Robot of a geometry file: from ``robots`` (a mapping the caller owns, resolved path ->
@@ -116,8 +128,10 @@ class Sweep:
 
     kind "continuous": from ``angles[0]`` to ``angles[1]``; with ``rate`` the attitude follows a
         ramp-cruise-ramp reference at that cruise rate (``ramp`` s of raised-cosine acceleration at
-        each end, duration ``|delta| / rate + ramp``) within ``tolerance``; without ``rate`` the
-        duration is free (minimum time).
+        each end, duration ``|delta| / rate + ramp``) within ``tolerance``; when the ramps would
+        overlap (``|delta| / rate < ramp``) the cruise vanishes and each ramp takes half the
+        duration (see :func:`ramp_profile`: the peak rate stays below ``rate``); without ``rate``
+        the duration is free (minimum time).
     kind "dwell": through ``angles``, holding each still for ``hold[i]`` s (``|Xd|`` within
         ``still_tolerance``, angle within ``tolerance``); moves take ``move_time`` s, or are free.
     kind "oscillation": ``angles[0] + amplitude sin(2 pi frequency t)``, periodic over
@@ -165,28 +179,53 @@ class Sweep:
             raise ValueError("this sweep has no attitude reference without a duration")
         if self.kind == "oscillation":
             return self.angles[0] + self.amplitude * np.sin(2 * np.pi * self.periods * t / T)
-        return ramp_profile(t, self.angles[0], self.angles[1], T, min(self.ramp, T))
+        return ramp_profile(t, self.angles[0], self.angles[1], T, self.ramp)
+
+
+def ramp_motion(
+    t, a0: float, a1: float, T: float, ramp: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Angle, rate and acceleration of :func:`ramp_profile` at times ``t`` (closed form).
+
+    Rate and acceleration are zero outside ``[0, T]`` (at rest before and after).
+    """
+    if not (T > 0 and math.isfinite(T)) or not (ramp >= 0) or not math.isfinite(ramp):
+        raise ValueError(f"ramp_profile: needs T > 0 and ramp >= 0 s, got T = {T}, ramp = {ramp}")
+    t = np.asarray(t, dtype=float)
+    moving = (t >= 0.0) & (t <= T)
+    t = np.clip(t, 0.0, T)
+    r = min(float(ramp), 0.5 * T)  # overlapping ramps: no cruise, each ramp half the duration
+    if r <= 0:
+        w = (a1 - a0) / T
+        return a0 + w * t, np.where(moving, w, 0.0), np.zeros_like(t)
+    w = (a1 - a0) / (T - r)
+
+    def up(s):  # angle, rate, acceleration during the first s seconds of a ramp
+        s = np.clip(s, 0.0, r)
+        c, sn = np.cos(2 * np.pi * s / r), np.sin(2 * np.pi * s / r)
+        th = w * (s * s / (2 * r) + r / (4 * np.pi**2) * (c - 1))
+        return th, w * (s / r - sn / (2 * np.pi)), w / r * (1 - c)
+
+    th0, v0, acc0 = up(t)
+    th1, v1, acc1 = up(T - t)
+    first, last = t < r, t > T - r
+    angle = np.where(first, a0 + th0, np.where(last, a1 - th1, a0 + w * r / 2 + w * (t - r)))
+    rate = np.where(first, v0, np.where(last, v1, w))
+    acc = np.where(first, acc0, np.where(last, -acc1, 0.0))
+    return angle, np.where(moving, rate, 0.0), np.where(moving, acc, 0.0)
 
 
 def ramp_profile(t, a0: float, a1: float, T: float, ramp: float) -> np.ndarray:
     """Rest-to-rest ramp-cruise-ramp from a0 to a1 in T s, raised-cosine accelerations of ramp s.
 
     Velocity ``w (s/r - sin(2 pi s/r)/(2 pi))`` on the first ramp, ``w`` cruising, mirrored at the
-    end; ``w = (a1 - a0) / (T - ramp)``. Twice continuously differentiable.
+    end; ``w = (a1 - a0) / (T - r)``. Twice continuously differentiable and monotone for every
+    ``T > 0`` and ``ramp >= 0``: the ramps take ``r = min(ramp, T / 2)`` s each, so when they would
+    overlap the cruise vanishes and the profile is ramp-ramp with peak rate ``2 |a1 - a0| / T``.
+    For a sweep (``T = |a1 - a0| / rate + ramp``) that peak is at most ``rate``, and the peak
+    acceleration at most the nominal ``2 rate / ramp``.
     """
-    t = np.clip(np.asarray(t, dtype=float), 0.0, T)
-    if ramp <= 0:
-        return a0 + (a1 - a0) * t / T
-    w = (a1 - a0) / (T - ramp)
-
-    def up(s):  # angle travelled during the first s seconds of a ramp
-        s = np.clip(s, 0.0, ramp)
-        return w * (s * s / (2 * ramp) + ramp / (4 * np.pi**2) * (np.cos(2 * np.pi * s / ramp) - 1))
-
-    half = w * ramp / 2
-    mid = a0 + half + w * (t - ramp)
-    out = np.where(t < ramp, a0 + up(t), mid)
-    return np.where(t > T - ramp, a1 - up(T - t), out)
+    return ramp_motion(t, a0, a1, T, ramp)[0]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -305,27 +344,28 @@ def scenario_from_dict(
     if not isinstance(geo, str):
         raise ScenarioError(source, "geometry", "must be a path (string)")
     geometry_path = (base / geo).resolve()
-    if not geometry_path.is_file():
-        raise ScenarioError(source, "geometry", f"file {geometry_path} does not exist")
+    _existing_file(source, "geometry", geometry_path)
     robot = robot_for(geometry_path, robots)
-    wind = _num(source, "wind_speed", data.get("wind_speed", 0.0), lo=0.0)
+    wind = _num(source, "wind_speed", data.get("wind_speed", 0.0), lo=0.0, hi=WIND_SPEED_MAX)
     aero = data.get("aero_data")
     aero_path = None
     if aero is not None:
         if not isinstance(aero, str):
             raise ScenarioError(source, "aero_data", "must be a path (string)")
         aero_path = (base / aero).resolve()
-        if not aero_path.is_file():
-            raise ScenarioError(source, "aero_data", f"file {aero_path} does not exist")
+        _existing_file(source, "aero_data", aero_path)
     sweep = _sweep(source, data["sweep"])
+    collocation = _collocation(source, data.get("collocation", {}))
+    _check_grid(source, sweep, collocation)
+    name = data.get("name", Path(source).stem)
     return Scenario(
-        name=str(data.get("name", Path(source).stem)),
+        name=Fields(source, ScenarioError).string("name", name),
         source=str(source),
         geometry_path=geometry_path,
         robot=robot,
         sweep=sweep,
         objective=_objective(source, data.get("objective", {}), sweep),
-        collocation=_collocation(source, data.get("collocation", {})),
+        collocation=collocation,
         limits=_limits(source, data.get("limits", {}), robot),
         solver=_solver(source, data.get("solver", {})),
         wind_speed=wind,
@@ -333,6 +373,50 @@ def scenario_from_dict(
         data=copy.deepcopy(data),
         base_dir=str(base),
     )
+
+
+def _existing_file(src, field: str, path: Path) -> None:
+    if path.is_dir():
+        raise ScenarioError(src, field, f"{path} is a folder, not a file")
+    if not path.is_file():
+        raise ScenarioError(src, field, f"file {path} does not exist")
+
+
+def _check_grid(src, sw: Sweep, col: Collocation) -> None:
+    """Fixed durations the planner can compute: steps of at least STEP_MIN, at most DURATION_MAX."""
+    if sw.kind == "continuous":
+        fixed = [("sweep.rate", sw.duration, col.intervals, "collocation.intervals")]
+    elif sw.kind == "oscillation":
+        fixed = [("sweep.frequency_hz", sw.duration, col.intervals, "collocation.intervals")]
+    else:
+        fixed = [
+            ("sweep.move_time", sw.move_time, col.move_intervals, "collocation.move_intervals")
+        ]
+        fixed += [
+            (
+                f"sweep.hold[{i}]" if len(set(sw.hold)) > 1 else "sweep.hold",
+                h,
+                col.hold_intervals,
+                "collocation.hold_intervals",
+            )
+            for i, h in enumerate(sw.hold)
+        ]
+    for field, T, K, grid in fixed:
+        if T is not None and T / K < STEP_MIN:
+            raise ScenarioError(
+                src,
+                field,
+                f"makes a phase of {T:.3g} s: steps of {T / K:.3g} s on {grid} = {K}, below the "
+                f"shortest step the planner takes ({STEP_MIN:g} s)",
+            )
+    total = sw.duration
+    if total is not None and total > DURATION_MAX:
+        field = fixed[0][0] if sw.kind != "dwell" else max(fixed, key=lambda f: f[1] or 0)[0]
+        raise ScenarioError(
+            src,
+            field,
+            f"makes a sweep of {total:.3g} s, beyond the longest plan ({DURATION_MAX:g} s)",
+        )
 
 
 def _keys(src, where, table, allowed, required=frozenset()) -> None:
@@ -445,11 +529,18 @@ def _collocation(src, c) -> Collocation:
     _keys(src, "collocation", c, _COLLOCATION)
     return Collocation(
         intervals=_int(src, "collocation.intervals", c.get("intervals", 100), 2),
-        degree=_int(src, "collocation.degree", c.get("degree", 3), 1),
+        degree=_degree(src, c.get("degree", 3)),
         scheme=_choice(src, "collocation.scheme", c.get("scheme", "radau"), SCHEMES),
         move_intervals=_int(src, "collocation.move_intervals", c.get("move_intervals", 12), 2),
         hold_intervals=_int(src, "collocation.hold_intervals", c.get("hold_intervals", 2), 1),
     )
+
+
+def _degree(src, value) -> int:
+    d = _int(src, "collocation.degree", value, 1)
+    if d > DEGREE_MAX:
+        raise ScenarioError(src, "collocation.degree", f"must be <= {DEGREE_MAX}, got {d}")
+    return d
 
 
 def _limits(src, lim, robot: Robot) -> Limits:
@@ -482,8 +573,39 @@ def _limits(src, lim, robot: Robot) -> Limits:
             raise ScenarioError(src, f"limits.{key}", f"must exceed the minimum (entry {bad[0]})")
     if np.any(tmin < 0):
         raise ScenarioError(src, "limits.tension_min", "wires can only pull: must be >= 0")
-    if np.any(np.abs(att_lo) > 90) or np.any(np.abs(att_hi) > 90):
-        raise ScenarioError(src, "limits.attitude_min_deg", "Z-Y-X angles: keep within +/-90")
+    for key, att in (("attitude_min_deg", att_lo), ("attitude_max_deg", att_hi)):
+        big = np.nonzero(np.abs(att) > 90)[0]
+        if big.size:
+            raise ScenarioError(
+                src, f"limits.{key}", f"Z-Y-X angles: keep within +/-90, got {att[big[0]]:g}"
+            )
+    margin = _num(src, "limits.tension_margin", lim.get("tension_margin", 0.0), lo=0.0)
+    # at rest the actuator force equals the tension (tau = t): the two ranges must overlap
+    for key, value, bound, what in (
+        ("actuator_max", amax, tmin + margin, "above tension_min + tension_margin"),
+        ("actuator_min", -amin, -(tmax - margin), "below tension_max - tension_margin"),
+    ):
+        i = np.nonzero(value <= bound)[0]
+        if i.size:
+            k = int(i[0])
+            raise ScenarioError(
+                src,
+                f"limits.{key}",
+                f"entry {k} is {abs(value[k]):g} N, not {what} = {abs(bound[k]):g} N: at rest the "
+                "actuator force equals the tension, so the wire could not be held still",
+            )
+    names = ("x", "y", "z")
+    for k in range(3):
+        h = float(home[k])
+        if not pmin[k] <= h <= pmax[k]:
+            key = "position_min" if h < pmin[k] else "position_max"
+            raise ScenarioError(
+                src,
+                f"limits.{key}",
+                f"the box [{pmin[k]:g}, {pmax[k]:g}] m in {names[k]} excludes the home position "
+                f"{h:g} m (home.position of {robot.geometry.source}): every plan starts and ends "
+                "there",
+            )
     return Limits(
         tension_min=tmin,
         tension_max=tmax,
@@ -496,7 +618,7 @@ def _limits(src, lim, robot: Robot) -> Limits:
         position_max=pmax,
         attitude_min=np.radians(att_lo),
         attitude_max=np.radians(att_hi),
-        tension_margin=_num(src, "limits.tension_margin", lim.get("tension_margin", 0.0), lo=0.0),
+        tension_margin=margin,
     )
 
 
@@ -508,10 +630,58 @@ def _solver(src, s) -> SolverOptions:
     verbose = s.get("verbose", False)
     if not isinstance(verbose, bool):
         raise ScenarioError(src, "solver.verbose", "must be true or false")
+    name = _choice(src, "solver.name", s.get("name", "ipopt"), SOLVERS)
+    for key, value in opts.items():
+        _check_plugin_option(src, name, key, value)
     return SolverOptions(
-        name=_choice(src, "solver.name", s.get("name", "ipopt"), SOLVERS),
+        name=name,
         max_iter=_int(src, "solver.max_iter", s.get("max_iter", 1000), 1),
         tol=_num(src, "solver.tol", s.get("tol", 1e-8), lo=0.0, strict_lo=True),
         verbose=verbose,
         options=dict(opts),
     )
+
+
+def _probe_nlp(name: str) -> tuple[dict, dict]:
+    """A tiny NLP with the stage structure the plugin needs, and the plugin's base options."""
+    x0, u0, x1 = ca.SX.sym("x0"), ca.SX.sym("u0"), ca.SX.sym("x1")
+    nlp = {"x": ca.vertcat(x0, u0, x1), "f": (x1 - 1) ** 2 + u0**2 + x0**2, "g": x1 - x0 - u0}
+    base = {"print_time": False, "error_on_fail": False}
+    if name == "fatrop":
+        base.update(
+            structure_detection="manual", N=1, nx=[1, 1], nu=[1, 0], ng=[0, 0], equality=[True]
+        )
+        base["expand"] = True
+    return nlp, base
+
+
+def _check_plugin_option(src, name: str, key: str, value: Any) -> None:
+    """Ask the plugin itself whether it accepts ``key = value`` (on a three-variable NLP).
+
+    Unknown options, values of the wrong type or range, and (IPOPT) a linear solver that is not
+    installed are named here, at load, instead of failing the plan. Options naming files are
+    not probed (the probe would write them); the planner reports them when it solves.
+    """
+    field = f"solver.options.{key}"
+    if isinstance(value, dict | list) or not isinstance(value, str | int | float | bool):
+        raise ScenarioError(src, field, f"must be a string, number or boolean, got {value!r}")
+    if "file" in key:
+        return
+    plugin = {"print_level": 0} | ({"sb": "yes"} if name == "ipopt" else {})
+    plugin[key] = value
+    nlp, opts = _probe_nlp(name)
+    opts[name] = plugin
+    try:
+        solver = ca.nlpsol("probe", name, nlp, opts)
+        solver(x0=0.0, lbg=0.0, ubg=0.0)
+    except RuntimeError as exc:
+        lines = [ln for ln in str(exc).splitlines() if ln.strip()]
+        why = lines[-1].split(": ", 1)[-1] if lines else "rejected"
+        raise ScenarioError(src, field, f"{name} rejects {key} = {value!r} ({why})") from None
+    if solver.stats().get("return_status") == "Invalid_Option":
+        raise ScenarioError(
+            src,
+            field,
+            f"{name} cannot use {key} = {value!r} (Invalid_Option: e.g. a linear solver that this "
+            "IPOPT build does not have; mumps is always there)",
+        )

@@ -22,10 +22,11 @@ from .problem import Layout, rest_angles
 _NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
-def static_margin(sc: Scenario, X: np.ndarray) -> float:
+def static_margin(sc: Scenario, X: np.ndarray, actuator: bool = False) -> float:
     """Largest s (N) with ``A t = -(w_grav + w_aero)``, ``t_min + s <= t <= t_max - s``.
 
-    Negative: no tension set within the limits holds the pose still.
+    Negative: no tension set within the limits holds the pose still. ``actuator``: the range is
+    also cut to the actuator force limits (at rest the actuator force equals the tension).
     """
     from .guess import aero_wrench
 
@@ -37,7 +38,10 @@ def static_margin(sc: Scenario, X: np.ndarray) -> float:
     c = np.zeros(n + 1)
     c[-1] = -1.0
     A_ub = np.block([[-np.eye(n), np.ones((n, 1))], [np.eye(n), np.ones((n, 1))]])
-    b_ub = np.concatenate([-lim.tension_min, lim.tension_max])
+    lo, hi = lim.tension_min, lim.tension_max
+    if actuator:
+        lo, hi = np.maximum(lo, lim.actuator_min), np.minimum(hi, lim.actuator_max)
+    b_ub = np.concatenate([-lo, hi])
     A_eq = np.hstack([A, np.zeros((6, 1))])
     res = linprog(
         c,
@@ -80,6 +84,17 @@ def check_request(sc: Scenario, lay: Layout) -> None:
                 + (f", wind {sc.wind_speed:.1f} m/s" if sc.wind_speed else "")
                 + ")"
                 + ("" if not np.isfinite(s) else f": best tension margin {s:.3g} N")
+            )
+        cut = np.any(lim.actuator_min > lim.tension_min) or np.any(
+            lim.actuator_max < lim.tension_max
+        )
+        if cut and static_margin(sc, X, actuator=True) - lim.tension_margin < 0:
+            raise InfeasibleError(
+                f"actuator force limit: no tension set within both the tension limits and "
+                f"limits.actuator_min/actuator_max [{lim.actuator_min.min():g}, "
+                f"{lim.actuator_max.max():g}] N holds the model still at {sc.sweep.axis} "
+                f"{math.degrees(a):.2f} deg ({where}, home position; at rest the actuator force "
+                f"equals the tension) [{sc.source}]"
             )
 
 

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from ..errors import InfeasibleError, InputError, SolverError
-from ..scenario import AXES, Scenario
+from ..scenario import AXES, STEP_MIN, Scenario
 from . import diagnose
 from .guess import initial_guess
 from .nlp import NLP, nlp_for
@@ -22,7 +22,7 @@ from .problem import Layout, guess_duration, layout
 from .result import Plan
 
 _OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "success", "Success"}
-H_MIN, H_MAX = 1e-3, 5.0  # bounds of a free step length, s
+H_MIN, H_MAX = STEP_MIN, 5.0  # bounds of a free step length, s
 
 
 class Planner:
@@ -80,9 +80,22 @@ class Planner:
             warm = False
         so = sc.solver
         t0 = time.perf_counter()
-        solver, _ = nlp.solver(
-            self.solver_name, warm, so.options, so.max_iter, so.tol, so.verbose, self.derivatives
-        )
+        try:
+            solver, _ = nlp.solver(
+                self.solver_name,
+                warm,
+                so.options,
+                so.max_iter,
+                so.tol,
+                so.verbose,
+                self.derivatives,
+            )
+        except RuntimeError as exc:
+            lines = [ln for ln in str(exc).splitlines() if ln.strip()]
+            raise SolverError(
+                f"{self.solver_name} rejected its options (solver.options of {sc.source}): "
+                f"{lines[-1] if lines else exc}"
+            ) from None
         solver_build = time.perf_counter() - t0
         args = dict(
             x0=np.clip(x0, data["lbx"], data["ubx"]),
@@ -103,6 +116,12 @@ class Planner:
         st = solver.stats()
         out = {k: np.asarray(res[k].full()).ravel() for k in ("x", "g", "lam_g", "lam_x")}
         status = st.get("return_status", "unknown")
+        if status == "Invalid_Option":
+            raise SolverError(
+                f"{self.solver_name}: Invalid_Option: an option in solver.options of {sc.source} "
+                f"is not usable here ({sorted(so.options)}; e.g. a linear solver that this build "
+                "does not have)"
+            )
         if not isinstance(status, str):  # fatrop: an integer flag
             status = f"{st.get('unified_return_status', 'flag')} ({status})"
         stats = {

@@ -21,7 +21,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..scenario import Scenario, ramp_profile
+from ..errors import InputError
+from ..scenario import STEP_MIN, Scenario, ramp_profile
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,9 +82,8 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
             phases = (Phase("move", K, None, a0, a1),)
         else:
             T = sw.duration
-            ramp = min(sw.ramp, T)
 
-            def ref(s, a0=a0, a1=a1, T=T, ramp=ramp):
+            def ref(s, a0=a0, a1=a1, T=T, ramp=sw.ramp):
                 return ramp_profile(np.asarray(s) * T, a0, a1, T, ramp)
 
             phases = (Phase("track", K, T, a0, a1, ref, sw.tolerance),)
@@ -105,6 +105,12 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
             phases.append(Phase("hold", Kh, hold, a, a, None, sw.tolerance, sw.still_tolerance))
         phases = tuple(phases)
         periodic = False
+    for p in phases:
+        if p.duration is not None and p.duration / p.K < STEP_MIN:
+            raise InputError(
+                f"{sc.source}: a {p.kind} phase of {p.duration:.3g} s on {p.K} intervals has "
+                f"steps of {p.duration / p.K:.3g} s, below the planner's shortest {STEP_MIN:g} s"
+            )
     aero = None if sc.aero_data is None else str(sc.aero_data)
     return Layout(
         phases, col.degree, col.scheme, sc.wind_speed > 0, periodic, sc.objective.effort_kind, aero

@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import zipfile
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, PlanFileError
 from .collocation import basis
 
 
@@ -130,40 +132,110 @@ class Plan:
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:
-        """Read a plan written by :meth:`save` (``.npz`` or ``.json``)."""
+        """Read a plan written by :meth:`save` (``.npz`` or ``.json``).
+
+        Everything is checked here, not in :meth:`sample`: a file that cannot be read, is
+        truncated or is not a plan, arrays of the wrong shape or with non-finite numbers, times
+        that do not increase from 0, or a degree / scheme / axis the sampler does not know raise
+        :class:`~wdpss_opt.errors.PlanFileError` naming the file and the field.
+        """
         p = Path(path)
+        if p.is_dir():
+            raise PlanFileError(p, "<file>", "is a folder, not a plan file")
         try:
             if p.suffix == ".json":
-                doc = json.loads(p.read_text())
-                arr = {
-                    k: np.asarray(doc[k], dtype=float)
-                    for k in ("t", "X", "Xd", "tau", "tensions", "nodes")
-                }
-                return cls(
-                    **arr,
-                    geometry=doc["geometry"],
-                    degree=int(doc["degree"]),
-                    scheme=doc["scheme"],
-                    stats=doc.get("stats", {}),
-                    axis=int(doc.get("axis", 4)),
-                    name=doc.get("name", ""),
-                )
-            with np.load(p, allow_pickle=False) as z:
-                arr = {
-                    k: np.asarray(z[k], dtype=float)
-                    for k in ("t", "X", "Xd", "tau", "tensions", "nodes")
-                }
-                return cls(
-                    **arr,
-                    geometry=str(z["geometry"]),
-                    degree=int(z["degree"]),
-                    scheme=str(z["scheme"]),
-                    stats=json.loads(str(z["stats"])),
-                    axis=int(z["axis"]),
-                    name=str(z["name"]),
-                )
-        except (OSError, KeyError, ValueError) as exc:
-            raise InputError(f"{p}: not a plan file ({exc})") from None
+                doc = json.loads(p.read_bytes().decode("utf-8"))
+            else:
+                z = np.load(p, allow_pickle=False)
+                if not isinstance(z, np.lib.npyio.NpzFile):
+                    raise PlanFileError(p, "<file>", "is a single array, not a plan (.npz) file")
+                with z:
+                    doc = {k: z[k] for k in z.files}
+        except OSError as exc:
+            reason = exc.strerror or str(exc)
+            raise PlanFileError(p, "<file>", f"cannot be read ({reason})") from None
+        except UnicodeDecodeError:
+            raise PlanFileError(p, "<file>", "not UTF-8 text") from None
+        except (ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+            raise PlanFileError(p, "<file>", f"not a plan file ({exc})") from None
+        return _from_doc(cls, p, doc)
+
+
+_ARRAYS = ("t", "X", "Xd", "tau", "tensions", "nodes")
+
+
+def _from_doc(cls, p: Path, doc) -> Plan:
+    """Validate the parsed contents of a plan file (a dict from JSON or from an npz)."""
+
+    def fail(field: str, reason: str) -> NoReturn:
+        raise PlanFileError(p, field, reason)
+
+    if not isinstance(doc, dict):
+        fail("<top level>", f"must be a table of arrays, got {type(doc).__name__}")
+    missing = [k for k in (*_ARRAYS, "geometry", "degree", "scheme") if k not in doc]
+    if missing:
+        fail(missing[0], "missing key")
+    arr = {}
+    for k in _ARRAYS:
+        try:
+            a = np.asarray(doc[k], dtype=float)
+        except (TypeError, ValueError):
+            fail(k, "must be an array of numbers")
+        if not np.all(np.isfinite(a)):
+            fail(k, "contains non-finite numbers")
+        arr[k] = a
+
+    def scalar(key: str, kind: type, default=None):
+        v = doc.get(key, default)
+        if isinstance(v, np.ndarray):
+            if v.ndim != 0:
+                fail(key, f"must be a single {kind.__name__}")
+            v = v.item()
+        if kind is int and (isinstance(v, bool) or not isinstance(v, int)):
+            fail(key, f"must be an integer, got {v!r}")
+        if kind is str and not isinstance(v, str):
+            fail(key, f"must be a string, got {v!r}")
+        return v
+
+    degree, scheme = scalar("degree", int), scalar("scheme", str)
+    axis, geometry = scalar("axis", int, 4), scalar("geometry", str)
+    name = scalar("name", str, "")
+    if not 1 <= degree <= 9:
+        fail("degree", f"must be 1 to 9, got {degree}")
+    if scheme not in ("radau", "legendre"):
+        fail("scheme", f"must be radau or legendre, got {scheme!r}")
+    if axis not in (3, 4, 5):
+        fail("axis", f"must be 3, 4 or 5 (roll, pitch, yaw), got {axis}")
+    tau = arr["tau"]
+    if tau.ndim != 2 or tau.shape[0] < 1 or tau.shape[1] < 1:
+        fail("tau", f"must have shape (K, n) with K, n >= 1, got {tau.shape}")
+    K, n = tau.shape
+    for k, shape in (
+        ("t", (K + 1,)),
+        ("X", (K + 1, 6)),
+        ("Xd", (K + 1, 6)),
+        ("tensions", (K + 1, n)),
+        ("nodes", (K, degree + 1, 12)),
+    ):
+        if arr[k].shape != shape:
+            fail(
+                k,
+                f"must have shape {shape} (K = {K}, n = {n}, degree {degree}), got {arr[k].shape}",
+            )
+    t = arr["t"]
+    if t[0] != 0.0 or np.any(np.diff(t) <= 0):
+        fail("t", "must start at 0 and increase strictly")
+    stats = doc.get("stats", {})
+    if isinstance(stats, np.ndarray):
+        try:
+            stats = json.loads(str(stats))
+        except ValueError:
+            fail("stats", "is not JSON")
+    if not isinstance(stats, dict):
+        fail("stats", "must be a table")
+    return cls(
+        **arr, geometry=geometry, degree=degree, scheme=scheme, stats=stats, axis=axis, name=name
+    )
 
 
 def _jsonable(d):
