@@ -395,6 +395,9 @@ BAD = [
         "reference area must be positive",
     ),
     ("scale = 40.0", "scale = 0", "reference.scale", "must be > 0"),
+    # issue 11: sizes full / scale^2 that divide by zero or overflow
+    ("scale = 40.0", "scale = 1e-300", "reference.scale", "must lie within 1e-06 to 1e+06"),
+    ("scale = 40.0", "scale = 1e200", "reference.scale", "must lie within 1e-06 to 1e+06"),
     ('beta_law = "linear"', 'beta_law = "cubic"', "lateral.beta_law", "unknown law"),
     (
         'method = "viterna-corrigan"',

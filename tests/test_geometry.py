@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import tomllib
 
 import numpy as np
@@ -158,6 +159,57 @@ BAD_CASES = [
         "wire 8",
     ),
     ("negative damping", _mut(["actuators", "damping"], -0.1), "actuators.damping", ">= 0"),
+    # issue 11: a wire of zero length at home (attach on its base, or home on a base point)
+    (
+        "zero-length wire: attach on the base",
+        _mut(["wires", 0, "attach"], [0.0, 0.0, -1.0]),  # home (0, 0, 1) + a = B_1 = (0, 0, 0)
+        "wires[0]",
+        "wire 1 (1 bottom-nose) has length 0 m at the home pose",
+    ),
+    (
+        "zero-length wire: home on a base point",
+        _mut(["home", "position"], [0.7675, 1.0, 1.0]),  # P_7 = (0, 1, 1) = B_7
+        "wires[6]",
+        "wire 7 (7 right-nose) has length 0 m at the home pose",
+    ),
+    # issue 11: magnitudes whose squares overflow (any coordinate beyond 1e6 m)
+    (
+        "huge base",
+        _mut(["wires", 2, "base"], [0.0, 1e200, 1.0]),
+        "wires[2].base",
+        "1e+200 m is beyond +/-1e+06 m",
+    ),
+    (
+        "huge attach",
+        _mut(["wires", 1, "attach"], [1e300, 0.0, 0.0]),
+        "wires[1].attach",
+        "1e+300 m is beyond",
+    ),
+    (
+        "huge com",
+        _mut(["platform", "com"], [0.0, 0.0, -1e250]),
+        "platform.com",
+        "-1e+250 m is beyond",
+    ),
+    (
+        "huge home",
+        _mut(["home", "position"], [0.0, 0.0, 1e7]),
+        "home.position",
+        "1e+07 m is beyond",
+    ),
+    (
+        "home attitude",
+        _mut(["home", "attitude_deg"], [0.0, 1e300, 0.0]),
+        "home.attitude_deg",
+        "+/-180 deg",
+    ),
+    # issue 11: a wire's name is a string, not stringified
+    (
+        "wire name list",
+        _mut(["wires", 0, "name"], [1, 2]),
+        "wires[0].name",
+        "must be a string, got [1, 2]",
+    ),
 ]
 
 
@@ -188,6 +240,25 @@ def test_unreadable_and_invalid_toml(tmp_path):
     bad.write_text("name = \n")
     with pytest.raises(GeometryError, match="not valid TOML"):
         Geometry.from_file(bad)
+
+
+def test_folder_and_non_utf8_file(tmp_path):
+    with pytest.raises(GeometryError) as info:
+        Geometry.from_file(tmp_path)
+    assert info.value.field == "<file>" and info.value.reason == "is a folder, not a file"
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes(PAPER.read_text().replace("WDPSS-8", "WDPSS-8 \u00e9").encode("latin-1"))
+    with pytest.raises(GeometryError) as info:
+        Geometry.from_file(bad)
+    assert info.value.field == "<file>" and info.value.reason == "not UTF-8 text"
+    assert str(info.value) == f"{bad}: <file>: not UTF-8 text"
+
+
+def test_coordinates_up_to_the_bound_load(tmp_path):
+    # the bound is on coordinates, not on sizes that are fine: a rig 1e5 m away still loads
+    g = Geometry.from_file(PAPER)
+    far = dataclasses.replace(g, base=g.base + 1e5, home=g.home + np.r_[1e5, 1e5, 1e5, 0, 0, 0])
+    np.testing.assert_allclose(far.base - g.base, 1e5)
 
 
 def test_error_is_a_value_error():

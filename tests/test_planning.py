@@ -4,6 +4,7 @@ stillness in holds, periodicity, infeasible requests named, files, warm starts, 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import json
 import math
 from pathlib import Path
 
@@ -255,6 +256,136 @@ def test_save_load_roundtrip(tmp_path, paper_plan):
     X, Xd, _, _ = p.sample(p.t)
     np.testing.assert_allclose(X, p.X, atol=1e-12)
     np.testing.assert_allclose(Xd, p.Xd, atol=1e-12)
+
+
+def _tiny_plan():
+    K, n, d = 2, 8, 3
+    return Plan(
+        t=np.array([0.0, 0.5, 1.0]),
+        X=np.zeros((K + 1, 6)),
+        Xd=np.zeros((K + 1, 6)),
+        tau=np.full((K, n), 10.0),
+        tensions=np.full((K + 1, n), 10.0),
+        geometry=str(PROBLEMS / "wdpss8_paper.toml"),
+        nodes=np.zeros((K, d + 1, 12)),
+        degree=d,
+        scheme="radau",
+    )
+
+
+def _json_edit(edit):
+    def f(path):
+        doc = json.loads(path.read_text())
+        path.write_text(json.dumps(edit(doc)))
+
+    return f
+
+
+def _npz_edit(**changes):
+    def f(path):
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+        arrays.update(changes)
+        np.savez(path, **arrays)
+
+    return f
+
+
+BAD_PLANS = [
+    ("json list", ".json", _json_edit(lambda d: [d]), "<top level>", "must be a table of arrays"),
+    ("degree null", ".json", _json_edit(lambda d: d | {"degree": None}), "degree", "integer"),
+    ("degree 12", ".json", _json_edit(lambda d: d | {"degree": 12}), "degree", "must be 1 to 9"),
+    (
+        "no tau",
+        ".json",
+        _json_edit(lambda d: {k: v for k, v in d.items() if k != "tau"}),
+        "tau",
+        "missing key",
+    ),
+    ("scheme", ".json", _json_edit(lambda d: d | {"scheme": 3}), "scheme", "must be a string"),
+    (
+        "nan time",
+        ".json",
+        _json_edit(lambda d: d | {"t": [0.0, float("nan"), 1.0]}),
+        "t",
+        "non-finite",
+    ),
+    ("times decrease", ".npz", _npz_edit(t=np.array([0.0, 0.7, 0.6])), "t", "increase strictly"),
+    ("X shape", ".npz", _npz_edit(X=np.zeros((3, 5))), "X", "must have shape (3, 6)"),
+    ("nodes shape", ".npz", _npz_edit(nodes=np.zeros((2, 3, 12))), "nodes", "(2, 4, 12)"),
+    ("inf tau", ".npz", _npz_edit(tau=np.full((2, 8), np.inf)), "tau", "non-finite"),
+    (
+        "truncated npz",
+        ".npz",
+        lambda p: p.write_bytes(p.read_bytes()[:200]),
+        "<file>",
+        "not a plan file",
+    ),
+    (
+        "truncated json",
+        ".json",
+        lambda p: p.write_text(p.read_text()[:50]),
+        "<file>",
+        "not a plan file",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("label", "suffix", "corrupt", "field", "reason"), BAD_PLANS, ids=[c[0] for c in BAD_PLANS]
+)
+def test_bad_plan_files_fail_at_load_naming_the_field(
+    tmp_path, label, suffix, corrupt, field, reason
+):
+    from wdpss_opt.errors import PlanFileError
+
+    path = _tiny_plan().save(tmp_path / f"plan{suffix}")
+    assert Plan.load(path).K == 2  # the intact file loads
+    corrupt(path)
+    with pytest.raises(PlanFileError) as info:
+        Plan.load(path)
+    assert info.value.field == field and reason in info.value.reason, str(info.value)
+    assert info.value.file == str(path)
+
+
+def test_rejected_solver_options_are_solver_errors(paper):
+    # options set in code skip the load-time probe: the planner names them instead of blaming a
+    # tension limit (Invalid_Option from a linear solver that is not installed)
+    import dataclasses
+
+    from wdpss_opt.errors import SolverError
+    from wdpss_opt.scenario import SolverOptions
+
+    for options, words in (
+        ({"linear_solver": "ma57"}, "Invalid_Option"),
+        ({"foo_bar": 1}, "No such IPOPT option: foo_bar"),
+    ):
+        sc = dataclasses.replace(paper, solver=SolverOptions(options=options))
+        with pytest.raises(SolverError) as info:
+            Planner(sc, intervals=10).solve()
+        assert words in str(info.value)
+
+
+def test_actuator_limits_that_cannot_hold_the_rest_pose_are_named(paper):
+    # 2 N of actuator force (just above tension_min) cannot hold the model still; it used to be
+    # reported after the solve as a tension limit
+    with pytest.raises(InfeasibleError) as info:
+        plan(paper.replace({"limits.actuator_max": 2.0}), intervals=10)
+    msg = str(info.value)
+    assert msg.startswith("actuator force limit:") and "start of the sweep" in msg
+
+
+def test_overlapping_ramps_plan_on_the_ramp_ramp_reference(paper):
+    # 20 deg at 1e300 rad/s with the 1 s ramps: a 1 s ramp-ramp move (ZeroDivisionError before)
+    sc = paper.replace({"sweep.start_deg": -10.0, "sweep.end_deg": 10.0, "sweep.rate": 1e300})
+    assert sc.sweep.duration == 1.0
+    p = plan(sc, intervals=40)
+    assert p.duration == pytest.approx(1.0, abs=1e-12)
+    ref = sc.sweep.reference(p.t)
+    assert np.abs(p.angle - ref).max() <= sc.sweep.tolerance + 1e-9
+    assert math.degrees(p.angle[0]) == pytest.approx(-10.0) and math.degrees(
+        p.angle[-1]
+    ) == pytest.approx(10.0)
 
 
 def test_warm_resolve_matches_a_cold_solve(paper):

@@ -483,6 +483,10 @@ def _from_dict(data: dict[str, Any], src: str) -> AeroModel:
     ref, air = data["reference"], data["air"]
     lon, lat, ext = data["longitudinal"], data["lateral"], data["extrapolation"]
     scale = f.number("reference.scale", ref["scale"], lo=0, strict_lo=True)
+    if not 1e-6 <= scale <= 1e6:  # the model's sizes full / scale^2 would underflow or overflow
+        f.fail(
+            "reference.scale", f"must lie within 1e-06 to 1e+06 (a 1:scale model), got {scale:g}"
+        )
     full = {}
     for key in ("area_full_m2", "span_full_m", "chord_full_m"):
         full[key] = f.number(f"reference.{key}", ref[key])
