@@ -468,6 +468,45 @@ def test_example_infeasible_and_malformed_lines(built):
     assert proc.returncode == 2 and "bad input" in proc.stderr
 
 
+_POSE = "0 0 1 0 0 0  0 0 0 0 0 0"
+#: case -> (input bytes, exit code, message on stderr or number of output lines)
+EXAMPLE_LINES = {
+    "4095 characters": ((_POSE.ljust(4095) + "\n").encode(), 0, 8),
+    "4095 characters, CRLF": ((_POSE.ljust(4095) + "\r\n").encode(), 0, 8),
+    "4095 characters, no line end": (_POSE.ljust(4095).encode(), 0, 8),
+    "4096 characters": ((_POSE.ljust(4096) + "\n").encode(), 2, "line 1: longer than 4095"),
+    "4096 characters, CRLF": ((_POSE.ljust(4096) + "\r\n").encode(), 2, "longer than 4095"),
+    "NUL byte": (b"# ok\n0 0 1\x00 0 0 0  0 0 0 0 0 0\n", 2, "line 2: NUL byte at column 6"),
+    "NUL byte in a long line": (b"0\x00" + b" " * 5000 + b"\n", 2, "longer than 4095"),
+    "two poses": ((_POSE + "\n" + _POSE).encode(), 0, 16),
+}
+
+
+@pytest.fixture(scope="module")
+def cli_example(tmp_path_factory):
+    """The example as ``wdpss-opt codegen ... --build`` builds it."""
+    from wdpss_opt.cli import main
+
+    out = tmp_path_factory.mktemp("cli_example") / "lib"
+    assert main(["codegen", str(PAPER), "-o", str(out), "--no-pd", "--build", "--quiet"]) == 0
+    return out / "example"
+
+
+@pytest.mark.parametrize("case", list(EXAMPLE_LINES))
+def test_example_line_limits(cli_example, case):
+    data, code, expect = EXAMPLE_LINES[case]
+    proc = subprocess.run([str(cli_example)], input=data, capture_output=True)
+    assert proc.returncode == code, proc.stderr
+    if code == 0:
+        lines = proc.stdout.decode().splitlines()
+        assert len(lines) == expect and proc.stderr == b""
+        assert float(lines[0].split()[0]) == pytest.approx(np.hypot(1.0, 0.7675), abs=1e-12)
+    else:
+        err = proc.stderr.decode()
+        assert err.startswith("error: line ") and err.count("\n") == 1
+        assert expect in err and proc.stdout == b""
+
+
 # --------------------------------------------------------------------------- generation
 def test_generation_is_deterministic(tmp_path, robot):
     copy = tmp_path / "elsewhere" / "rig.toml"

@@ -43,6 +43,14 @@ class ControllerStatus(StrEnum):
     QP_NOT_SOLVED = "qp-not-solved"
     #: the projection of a command on the tension limits failed.
     PROJECTION_FAILED = "projection-failed"
+    #: the measured pose is farther from the reference than the controller's ``error_limit``
+    #: (m, rad of SO(3) error): it is no longer tracking, whatever its solver said (a wire went
+    #: slack, an unmodelled load, a model far from the plant).
+    TRACKING_LOST = "tracking-lost"
+    #: the measurement handed to the controller (pose or rate) was not finite; no command.
+    BAD_MEASUREMENT = "bad-measurement"
+    #: the controller's output was not finite (NaN or inf): nothing usable was commanded.
+    NON_FINITE_OUTPUT = "non-finite-output"
 
 
 class Reference(Protocol):

@@ -296,16 +296,31 @@ def generate_mpc_qp(
     return write_mpc_qp(mpc, folder, settings=settings)
 
 
+#: Longest horizon written to C (the workspace grows with it: about 0.8 MB per 10 steps).
+MAX_HORIZON = 200
+#: Fastest control rate (Hz), as the simulator allows (`wdpss_opt.sim.loop.MAX_RATE`).
+MAX_RATE = 1e6
+
+
 def check_horizon(horizon: Any, rate: Any = 1000.0) -> None:
-    """InputError unless ``horizon`` is a whole number >= 1 and ``rate`` a positive number."""
-    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
-        raise InputError(f"MPC QP: horizon must be a whole number >= 1, got {horizon!r}")
+    """InputError unless ``horizon`` is a whole number 1 .. MAX_HORIZON and ``rate`` a positive
+    number of Hz up to the simulator's ``MAX_RATE``."""
+    if (
+        isinstance(horizon, bool)
+        or not isinstance(horizon, int | np.integer)
+        or not 1 <= horizon <= MAX_HORIZON
+    ):
+        raise InputError(
+            f"MPC QP: horizon must be a whole number >= 1 (at most {MAX_HORIZON}), got {horizon!r}"
+        )
     if (
         isinstance(rate, bool)
         or not isinstance(rate, int | float)
-        or not (math.isfinite(rate) and rate > 0)
+        or not (math.isfinite(rate) and 0 < rate <= MAX_RATE)
     ):
-        raise InputError(f"MPC QP: rate must be a positive number of Hz, got {rate!r}")
+        raise InputError(
+            f"MPC QP: rate must be a positive number of Hz (at most {MAX_RATE:g}), got {rate!r}"
+        )
 
 
 def _osqp_sources(qp: QPData, settings: dict[str, Any]) -> dict[str, str]:

@@ -3,7 +3,7 @@
 Plot path: ``--plot FILE`` if given; else next to ``--out`` (same name, ``.png``); else
 ``<scenario name>.png`` in the current folder (``sweep_paper.png`` for
 ``problems/sweep_paper.toml``). ``--no-plot`` skips it. ``--out`` writes the plan as ``.npz`` (or
-``.json`` by suffix).
+``.json`` by suffix). Both folders are created, and checked for writing, before the solve.
 """
 
 from __future__ import annotations
@@ -13,6 +13,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+#: Most collocation intervals the command accepts (the NLP grows linearly with them).
+MAX_INTERVALS = 10_000
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,24 +47,37 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..planning import plan, plot_plan
     from ..scenario import load_scenario
+    from .common import writable_output, write_failed
 
     sc = load_scenario(args.scenario)
     if args.wind is not None:
         if not (math.isfinite(args.wind) and args.wind >= 0):
             raise InputError("--wind: must be a finite speed >= 0 m/s")
         sc = sc.replace({"wind_speed": args.wind})
-    if args.intervals is not None and args.intervals < 2:
-        raise InputError("--intervals: must be >= 2")
+    if args.intervals is not None and not 2 <= args.intervals <= MAX_INTERVALS:
+        raise InputError(f"--intervals: must be 2 .. {MAX_INTERVALS}, got {args.intervals}")
+    plot = None if args.no_plot else Path(args.plot or default_plot_path(args.scenario, args.out))
+    if args.out:  # before the solve: a bad path must not cost the plan
+        writable_output("--out", args.out)
+    if plot is not None:
+        writable_output("--plot", plot, plot=True)
     p = plan(
         sc, intervals=args.intervals, solver=args.solver, compile=True if args.compile else None
     )
+    saved = None
     if args.out:
-        p.save(args.out)
-    plot = None if args.no_plot else Path(args.plot or default_plot_path(args.scenario, args.out))
+        try:
+            saved = p.save(args.out)  # the path written (the suffix decides the format)
+        except OSError as exc:
+            raise write_failed("--out", args.out, exc) from None
     if plot is not None:
-        plot_plan(p, plot, (float(sc.limits.tension_min.min()), float(sc.limits.tension_max.max())))
+        limits = (float(sc.limits.tension_min.min()), float(sc.limits.tension_max.max()))
+        try:
+            plot_plan(p, plot, limits)
+        except OSError as exc:
+            raise write_failed("--plot", plot, exc) from None
     if not args.quiet:
-        _summary(sc, p, plot, args.out)
+        _summary(sc, p, plot, saved)
     return 0
 
 

@@ -3,8 +3,10 @@
 ``<scenario>`` is a tracking file (``problems/track_paper.toml``) or a planner scenario
 (``problems/sweep_paper.toml``, tracking defaults). ``--controller all`` runs every controller the
 file lists and prints the Table 1 comparison. ``--out`` writes one run's arrays (``.npz``: ``t``,
-``X`` plant pose, ``X_ref``, ``tau``, ``tensions`` plant, ``slack_events`` count, one row per
-control period); with ``all`` the controller name is added to the file name.
+``X`` plant pose, ``X_ref``, ``tau``, ``tensions`` plant, every wire event with its time, wire
+and kind, the controller's status per period; ``SimResult.load_npz`` reads it back); with
+``all`` the controller name is added to the file name. Output folders are created, and checked
+for writing, before any run.
 """
 
 from __future__ import annotations
@@ -44,24 +46,37 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..errors import InputError
+    from ..sim.loop import check_run
     from ..studies import load_tracking, summarise, table1
     from ..studies import run as run_tracking
+    from .common import writable_output, write_failed
 
     setup = load_tracking(args.scenario)
-    if args.duration is not None and not args.duration > 0:
-        raise InputError(f"--duration: must be positive, got {args.duration}")
+    T = args.duration or setup.duration or setup.reference.duration + 2.0 / setup.rate
+    if args.duration is not None:
+        try:
+            check_run(setup.rate, args.duration, setup.substeps)
+        except InputError as exc:
+            raise InputError(f"--{exc}") from None
     names = list(setup.controllers) if args.controller == "all" else [args.controller]
+    outs = {n: _out_path(args.out, n, len(names) > 1) for n in names} if args.out else {}
+    for p in outs.values():  # before the runs: a bad path must not cost a run
+        writable_output("--out", p)
+    if args.plot:
+        writable_output("--plot", args.plot, plot=True)
     show = not args.quiet and sys.stderr.isatty()
     results = {}
     for name in names:
-        T = args.duration or setup.duration or setup.reference.duration + 2.0 / setup.rate
         with tqdm(
             total=int(round(T * setup.rate)), desc=name, disable=not show, leave=False
         ) as bar:
             res = run_tracking(setup, name, duration=T, progress=bar)
         results[name] = res
         if args.out:
-            res.save_npz(_out_path(args.out, name, len(names) > 1))
+            try:
+                res.save_npz(outs[name])
+            except OSError as exc:
+                raise write_failed("--out", outs[name], exc) from None
         if not args.quiet:
             _print_summary(summarise(res))
     full = args.duration is None and all(r.diverged_at is None for r in results.values())
@@ -70,7 +85,10 @@ def run(args: argparse.Namespace) -> int:
         if full and hasattr(setup.reference, "time_of") and _paper_like(setup.reference):
             print(table1(results, setup.reference).format())
     if args.plot:
-        _plot(results, args.plot, setup.name)
+        try:
+            _plot(results, args.plot, setup.name)
+        except OSError as exc:
+            raise write_failed("--plot", args.plot, exc) from None
     return 0
 
 
@@ -81,14 +99,28 @@ def _paper_like(reference) -> bool:
     return lo <= math.radians(-45) + 1e-9 and hi >= math.radians(45) - 1e-9
 
 
+def _status_line(s: dict) -> str:
+    """``controller status ok`` or what went wrong, from when, how often, and the last state."""
+    bad = {k: v for k, v in s["status_counts"].items() if k != "ok"}
+    if not bad:
+        return "controller status ok"
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(bad.items()))
+    return (
+        f"controller status {s['final_status'].upper()} at the end; degraded steps "
+        f"{sum(bad.values())} ({counts}) from {s['first_degraded_at']:.3f} s"
+    )
+
+
 def _print_summary(s: dict) -> None:
     div = "" if s["diverged_at"] is None else f", DIVERGED at {s['diverged_at']:.3f} s"
+    if s["diverged_at"] is not None:
+        div += f" ({s['stop_reason']})"
     print(
         f"{s['controller']}: attack-angle error max {s['max_attack_error_deg']:.4g} deg, "
         f"rms {s['rms_attack_error_deg']:.3g} deg; position error max "
         f"{s['max_position_error_mm']:.3g} mm; tensions {s['min_tension']:.4f} .. "
         f"{s['max_tension']:.2f} N ({'within' if s['within_limits'] else 'OUTSIDE'} limits); "
-        f"slack events {s['slack_events']}; degraded controller steps {s['failed_steps']}; "
+        f"slack events {s['slack_events']}; {_status_line(s)}; "
         f"controller {s['controller_us_median']:.0f} us/step{div}"
     )
 

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 from ..errors import InputError
 from ..model import Robot
+from .common import writable_output, write_failed
+
+#: Most points per axis of the 2-D maps (MAX_GRID^2 tension problems per map).
+MAX_GRID = 1001
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,11 +53,21 @@ def _problem_path(name: str) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from .. import workspace as ws
+    from ..scenario import WIND_SPEED_MAX
 
-    if args.grid < 2:
-        raise InputError(f"--grid: need at least 2 points per axis, got {args.grid}")
-    if args.wind < 0:
-        raise InputError(f"--wind: wind speed must be >= 0 m/s, got {args.wind}")
+    if not 2 <= args.grid <= MAX_GRID:
+        raise InputError(f"--grid: need 2 .. {MAX_GRID} points per axis, got {args.grid}")
+    if not (math.isfinite(args.wind) and 0 <= args.wind <= WIND_SPEED_MAX):
+        raise InputError(
+            f"--wind: wind speed must be within 0 .. {WIND_SPEED_MAX:g} m/s, got {args.wind}"
+        )
+    for name, v in (("--t-min", args.t_min), ("--t-max", args.t_max)):
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise InputError(f"{name}: must be a finite tension >= 0 N, got {v}")
+    if args.t_min is not None and args.t_max is not None and not args.t_min < args.t_max:
+        raise InputError(f"--t-min {args.t_min} must be below --t-max {args.t_max}")
+    if args.plot:  # before the analysis: a bad path must not cost it
+        writable_output("--plot", args.plot, plot=True)
     robot = Robot.from_file(_problem_path(args.problem))
     progress = (not args.quiet) and sys.stderr.isatty()
     speeds = [0.0] + ([args.wind] if args.wind > 0 else [])
@@ -78,6 +93,9 @@ def run(args: argparse.Namespace) -> int:
                 if res is results[0]
                 else out.with_name(f"{out.stem}_wind{res.wind_speed:g}{out.suffix}")
             )
-            ws.plot(res, path)
+            try:
+                ws.plot(res, path)
+            except OSError as exc:
+                raise write_failed("--plot", path, exc) from None
             print(f"wrote {path}")
     return 0

@@ -6,6 +6,12 @@ Every controller follows one protocol (:class:`wdpss_opt.signals.Controller`)::
     tau = ctrl.step(t, X, Xd)                     # measured pose / Euler rates -> actuator forces
     ctrl.status                                   # a ControllerStatus; ctrl.detail says why
 
+Whatever the law, :meth:`Controller.step` also checks that the controller can do its job: a
+non-finite measurement gives ``BAD_MEASUREMENT`` (and a NaN command), a non-finite command
+``NON_FINITE_OUTPUT``, and a measured pose farther from the reference than ``error_limit``
+(``DEFAULT_ERROR_LIMIT``: 0.25 m, 0.25 rad of SO(3) error, half the simulator's divergence
+limit) ``TRACKING_LOST``, even when its solver succeeded.
+
 ``tau`` (N, one per wire) reels the wire in: ``M l_ddot + B l_dot = t - tau``
 (``docs/model.md``). The load is ``load(t, X) -> (6,)``, the external wrench (fixed frame, about
 the reference point) the controller believes acts besides gravity, e.g. the aero model's at the
@@ -29,27 +35,82 @@ from ..rotations import (
     euler_rate_map_dot_sym,
     euler_rate_map_np,
     rot_zyx_np,
+    rotation_angle,
     so3_log_np,
     so3_log_sym,
 )
 from ..signals import ControllerStatus
 
-__all__ = ["Controller", "gain_matrix", "pose_error", "twist_reference", "Distributor"]
+__all__ = [
+    "DEFAULT_ERROR_LIMIT",
+    "Controller",
+    "ControllerOptionError",
+    "Distributor",
+    "gain_matrix",
+    "pose_error",
+    "twist_reference",
+]
+
+#: (position m, angle rad): a measured pose this far from the reference is ``TRACKING_LOST``.
+DEFAULT_ERROR_LIMIT = (0.25, 0.25)
+
+
+class ControllerOptionError(InputError):
+    """A controller option is unusable; ``option`` names it (e.g. "wn")."""
+
+    def __init__(self, option: str, reason: str) -> None:
+        self.option = option
+        self.reason = reason
+        super().__init__(f"{option}: {reason}")
+
+
+def check_option(
+    name: str, value: Any, *, lo: float | None = None, strict: bool = False, scalar: bool = False
+) -> Any:
+    """``value`` as floats (scalar or array; one number if ``scalar``), finite and above
+    ``lo``, or a :class:`ControllerOptionError` naming the option."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ControllerOptionError(name, f"must be a number or numbers, got {value!r}")
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ControllerOptionError(name, f"must be a number or numbers, got {value!r}") from None
+    if scalar and a.size != 1:
+        raise ControllerOptionError(name, f"must be one number, got {value!r}")
+    if scalar:
+        a = a.reshape(())
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        raise ControllerOptionError(name, f"must be finite numbers, got {value!r}")
+    if lo is not None and np.any(a <= lo if strict else a < lo):
+        rel = ">" if strict else ">="
+        raise ControllerOptionError(name, f"must be {rel} {lo:g}, got {value!r}")
+    return a
+
+
+def whole_option(name: str, value: Any, lo: int) -> int:
+    """``value`` as a whole number >= lo, or a :class:`ControllerOptionError` naming it."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise ControllerOptionError(name, f"must be a whole number >= {lo}, got {value!r}")
+    if not (math.isfinite(value) and int(value) == value and value >= lo):
+        raise ControllerOptionError(name, f"must be a whole number >= {lo}, got {value!r}")
+    return int(value)
 
 
 def gain_matrix(name: str, k: Any) -> np.ndarray:
     """A 6x6 gain from a scalar, two values (translation, rotation), six values or a matrix."""
-    a = np.asarray(k, dtype=float)
+    a = check_option(name, k)
     if a.ndim == 0:
         a = np.full(6, float(a))
     elif a.shape == (2,):
         a = np.repeat(a, 3)
     if a.shape == (6,):
         a = np.diag(a)
-    if a.shape != (6, 6) or not np.all(np.isfinite(a)):
-        raise InputError(f"{name}: expected a scalar, 2 or 6 values or a 6x6 matrix, got {k!r}")
+    if a.shape != (6, 6):
+        raise ControllerOptionError(
+            name, f"expected a scalar, 2 or 6 values or a 6x6 matrix, got {k!r}"
+        )
     if np.any(np.linalg.eigvalsh(0.5 * (a + a.T)) < 0):
-        raise InputError(f"{name}: gain must be positive semi-definite, got {k!r}")
+        raise ControllerOptionError(name, f"gain must be positive semi-definite, got {k!r}")
     return a
 
 
@@ -79,12 +140,20 @@ class Controller:
         self.reference: Any = None
         self.dt = 0.0
         self.load = None
+        #: (m, rad): measured poses farther from the reference are ``TRACKING_LOST``.
+        self.error_limit = DEFAULT_ERROR_LIMIT
+        self._x_ref: np.ndarray | None = None  # reference pose of this step (set by _step)
 
     def reset(self, model: Robot, reference: Any, dt: float, load: Any = None) -> None:
         if not isinstance(model, Robot):
             raise InputError(f"{self.name}.reset: model must be a Robot, got {type(model)}")
         if not (dt > 0 and math.isfinite(dt)):
             raise InputError(f"{self.name}.reset: dt must be positive, got {dt}")
+        lim = np.asarray(self.error_limit, dtype=float)
+        if lim.shape != (2,) or not np.all(lim > 0):
+            raise InputError(
+                f"{self.name}.reset: error_limit must be (m, rad) > 0, got {self.error_limit!r}"
+            )
         self.model, self.reference, self.dt, self.load = model, reference, float(dt), load
         self.set_status(ControllerStatus.OK)
         self._setup()
@@ -102,7 +171,50 @@ class Controller:
     def step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         if self.model is None:
             raise InputError(f"{self.name}.step called before reset")
-        return self._step(float(t), np.asarray(X, dtype=float), np.asarray(Xd, dtype=float))
+        t, X, Xd = float(t), np.asarray(X, dtype=float), np.asarray(Xd, dtype=float)
+        n = self.model.n_wires
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Xd))):
+            self.set_status(
+                ControllerStatus.BAD_MEASUREMENT,
+                f"{self.name}: measurement not finite at t = {t:.6g} s: X {X}, Xd {Xd}",
+            )
+            return np.full(n, np.nan)
+        self._x_ref = None
+        tau = np.asarray(self._step(t, X, Xd), dtype=float)
+        if tau.shape != (n,) or not np.all(np.isfinite(tau)):
+            bad = np.nonzero(~np.isfinite(tau.ravel()))[0] + 1
+            self.set_status(
+                ControllerStatus.NON_FINITE_OUTPUT,
+                f"{self.name}: command not finite at t = {t:.6g} s (wires {bad.tolist()}; "
+                f"{self.status.value}: {self.detail})",
+            )
+            return tau
+        lost = self._tracking_lost(t, X)
+        if lost:
+            if self.status is not ControllerStatus.OK:
+                lost += f"; {self.status.value}: {self.detail}"
+            self.set_status(ControllerStatus.TRACKING_LOST, lost)
+        return tau
+
+    def _tracking_lost(self, t: float, X: np.ndarray) -> str:
+        """Why the measured pose X is beyond ``error_limit`` from the reference ("" if not)."""
+        Xr = self._x_ref
+        if Xr is None:
+            Xr = np.asarray(self.reference.sample(t)[0], dtype=float)
+        lim_p, lim_a = self.error_limit
+        dp = float(np.linalg.norm(Xr[:3] - X[:3]))
+        d = np.abs((X[3:] - Xr[3:] + np.pi) % (2 * np.pi) - np.pi)
+        # the SO(3) angle is at most the sum of the three Euler-angle differences (each factor
+        # of R = Rz Ry Rx is a rotation by that angle; the metric is bi-invariant)
+        da = float(d.sum())
+        if da > lim_a:
+            da = float(rotation_angle(rot_zyx_np(Xr[3:]).T @ rot_zyx_np(X[3:])))
+        if dp <= lim_p and da <= lim_a:
+            return ""
+        return (
+            f"{self.name}: tracking lost at t = {t:.6g} s: pose error {dp:.4g} m, "
+            f"{np.degrees(da):.4g} deg (limit {lim_p:g} m, {np.degrees(lim_a):.4g} deg)"
+        )
 
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         raise NotImplementedError

@@ -27,7 +27,9 @@ from ..evaluators import FastFunction
 from ..signals import ControllerStatus
 from .base import (
     Controller,
+    ControllerOptionError,
     Distributor,
+    check_option,
     gain_matrix,
     inverse_twist,
     law_functions,
@@ -62,11 +64,15 @@ class ComputedTorque(Controller):
         backend: str = "tension-solver",
     ) -> None:
         super().__init__()
-        w = np.broadcast_to(np.asarray(wn, dtype=float), (2,))
+        w = check_option("wn", wn, lo=0.0, strict=True)
+        if w.shape not in ((), (1,), (2,)):
+            raise ControllerOptionError("wn", f"must be 1 or 2 values (rad/s), got {wn!r}")
+        w = np.broadcast_to(w.ravel() if w.ndim else w, (2,))
+        z = float(check_option("zeta", zeta, lo=0.0, scalar=True))
         self.Kp = gain_matrix("kp", np.repeat(w**2, 3) if kp is None else kp)
-        self.Kv = gain_matrix("kv", np.repeat(2 * zeta * w, 3) if kv is None else kv)
+        self.Kv = gain_matrix("kv", np.repeat(2 * z * w, 3) if kv is None else kv)
         self.t_ref = t_ref
-        self.margin = float(margin)
+        self.margin = float(check_option("margin", margin, lo=0.0, scalar=True))
         self.backend = backend
 
     def _setup(self) -> None:
@@ -77,6 +83,7 @@ class ComputedTorque(Controller):
 
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         Xr, Xdr, Xddr, _ = self.reference.sample(t)
+        self._x_ref = Xr
         w_wires, f_act, Af = self._terms(X, Xd, Xr, Xdr, Xddr, self._load(t, X), self.Kp, self.Kv)
         tens, ok, msg = self._dist.solve(X, w_wires, Af.reshape(6, self._n, order="F"))
         self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE, msg)

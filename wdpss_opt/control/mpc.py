@@ -56,7 +56,7 @@ from ..errors import InputError
 from ..evaluators import FastFunction
 from ..rotations import wrap_angles_np
 from ..signals import ControllerStatus
-from .base import Controller
+from .base import Controller, ControllerOptionError, check_option, whole_option
 from .ctc import reference_actuation_many
 
 __all__ = ["MPC", "QPData", "QPUpdate", "QPUpdates"]
@@ -324,19 +324,22 @@ class MPC(Controller):
         super().__init__()
         if not callable(solver_factory):
             raise InputError(f"MPC: solver_factory must be callable, got {solver_factory!r}")
-        if int(horizon) != horizon or horizon < 1:
-            raise InputError(f"MPC: horizon must be a whole number >= 1, got {horizon}")
-        qv = np.asarray(q, dtype=float)
+        horizon = whole_option("horizon", horizon, 1)
+        qv = check_option("q", q, lo=0.0)
         if qv.shape == (4,):
             qv = np.repeat(qv, 3)
-        if qv.shape != (12,) or np.any(qv < 0) or not (r > 0):
-            raise InputError(f"MPC: q needs 4 or 12 values >= 0 and r > 0, got {q}, {r}")
-        self.H, self.qdiag, self.r = int(horizon), qv, float(r)
-        self.margin, self.eps, self.max_iter = float(margin), float(eps), int(max_iter)
+        if qv.shape != (12,):
+            raise ControllerOptionError("q", f"needs 4 or 12 values >= 0, got {q!r}")
+        self.H, self.qdiag, self.r = (
+            horizon,
+            qv,
+            float(check_option("r", r, lo=0.0, strict=True, scalar=True)),
+        )
+        self.margin = float(check_option("margin", margin, lo=0.0, scalar=True))
+        self.eps = float(check_option("eps", eps, lo=0.0, strict=True, scalar=True))
+        self.max_iter = whole_option("max_iter", max_iter, 1)
         self.iterations = 0
-        if int(lin_every) != lin_every or lin_every < 1:
-            raise InputError(f"MPC: lin_every must be a whole number >= 1, got {lin_every}")
-        self.lin_every = int(lin_every)
+        self.lin_every = whole_option("lin_every", lin_every, 1)
         self.solver_factory = solver_factory
         self.last_update: QPUpdate | None = None
         self._qp: QPData | None = None
@@ -527,6 +530,7 @@ class MPC(Controller):
     # ------------------------------------------------------------------ step
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         j = min(int(round(t / self.dt)), self._Xr.shape[0] - self.H - 1)
+        self._x_ref = self._Xr[j]
         dx0 = np.r_[wrap_angles_pose(X - self._Xr[j]), Xd - self._Xdr[j]]
         f0, t0 = (a.copy() for a in self._eval(X, Xd, self._U[j], self._load(t, X)))
         refresh = self._j_matrix is None or not (0 <= j - self._j_matrix < self.lin_every)

@@ -36,7 +36,7 @@ from ..evaluators import FastFunction
 from ..model import Robot
 from ..rotations import wrap_angles_sym
 from ..signals import ControllerStatus
-from .base import Controller, gain_matrix
+from .base import Controller, check_option, gain_matrix
 
 __all__ = [
     "PaperPD",
@@ -228,7 +228,7 @@ class PaperPD(Controller):
     ) -> None:
         super().__init__()
         self.Kp, self.Kv = gain_matrix("kp", kp), gain_matrix("kv", kv)
-        self.margin = float(margin)
+        self.margin = float(check_option("margin", margin, lo=0.0, scalar=True))
 
     def _setup(self) -> None:
         fn = paper_pd_function(self.model, self.Kp, self.Kv, with_load=True)
@@ -240,6 +240,7 @@ class PaperPD(Controller):
 
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         Xr, Xdr, _, _ = self.reference.sample(t)
+        self._x_ref = Xr
         tau0, t_pred, JTf = self._fn(X, Xd, Xr, Xdr, self._load(t, X))
         JT = JTf.reshape(6, self._n, order="F")
         _, _, Vt = np.linalg.svd(JT)

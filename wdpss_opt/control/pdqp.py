@@ -20,7 +20,7 @@ import numpy as np
 
 from ..evaluators import FastFunction
 from ..signals import ControllerStatus
-from .base import Controller, Distributor, gain_matrix, law_functions
+from .base import Controller, Distributor, check_option, gain_matrix, law_functions
 
 __all__ = ["PDQP"]
 
@@ -47,7 +47,8 @@ class PDQP(Controller):
     ) -> None:
         super().__init__()
         self.Kp, self.Kv = gain_matrix("kp", kp), gain_matrix("kv", kv)
-        self.t_ref, self.margin, self.backend = t_ref, float(margin), backend
+        self.t_ref, self.backend = t_ref, backend
+        self.margin = float(check_option("margin", margin, lo=0.0, scalar=True))
 
     def _setup(self) -> None:
         m = self.model
@@ -57,6 +58,7 @@ class PDQP(Controller):
 
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         Xr, Xdr, Xddr, _ = self.reference.sample(t)
+        self._x_ref = Xr
         e, edot, _, Af, wg = self._terms(X, Xd, Xr, Xdr, Xddr)
         w = self.Kp @ e + self.Kv @ edot - wg - self._load(t, X)
         tens, ok, msg = self._dist.solve(X, w, Af.reshape(6, self._n, order="F"))

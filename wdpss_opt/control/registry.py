@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import InputError
-from .base import Controller
+from .base import Controller, ControllerOptionError
 from .ctc import ComputedTorque, FeedForward
 from .mpc import MPC
 from .paper_pd import PaperPD
@@ -65,5 +65,9 @@ def make_controller(name: str, options: dict[str, Any] | None = None) -> Control
         )
     try:
         return entry.cls(**opts)
-    except TypeError as exc:
+    except ControllerOptionError:
+        raise
+    except InputError as exc:
+        raise InputError(f"controller {name}: {exc}") from None
+    except (TypeError, ValueError) as exc:  # an option of a type numpy cannot read
         raise InputError(f"controller {name}: {exc}") from None

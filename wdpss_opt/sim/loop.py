@@ -16,7 +16,54 @@ from .plant import Plant
 from .result import SimResult
 from .sensor import Sensor, SensorModel
 
-__all__ = ["simulate"]
+__all__ = ["MAX_PERIODS", "MAX_RATE", "MAX_SUBSTEPS", "MIN_RATE", "check_run", "simulate"]
+
+#: Longest run, in control periods: a run keeps about 500 bytes per period (1 GB at the limit).
+MAX_PERIODS = 2_000_000
+#: Fastest control rate (Hz): a 1 us period.
+MAX_RATE = 1e6
+#: Slowest control rate (Hz): RK4 over a longer period is meaningless at the rig's time scales
+#: (its open loop diverges at up to 4 1/s).
+MIN_RATE = 1.0
+#: Most RK4 steps per control period (the period function is built with all of them unrolled).
+MAX_SUBSTEPS = 100
+
+
+def check_run(rate: Any, duration: Any = None, substeps: Any = 4) -> tuple[float, int, int]:
+    """``(rate, periods, substeps)`` of a run that can be computed, else :class:`InputError`
+    whose message starts with the argument at fault (``rate``, ``duration``, ``substeps``).
+
+    ``rate`` (Hz) within MIN_RATE .. MAX_RATE; ``substeps`` a whole number within 1..MAX_SUBSTEPS;
+    ``duration`` (s, None: not checked, 0 periods) positive and finite, giving 1..MAX_PERIODS
+    control periods at that rate.
+    """
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.number)):
+        raise InputError(f"rate: must be a number (Hz), got {rate!r}")
+    if not (MIN_RATE <= rate <= MAX_RATE):
+        raise InputError(f"rate: must be within {MIN_RATE:g} .. {MAX_RATE:g} Hz, got {rate!r}")
+    if (
+        isinstance(substeps, bool)
+        or not isinstance(substeps, (int, float, np.number))
+        or not math.isfinite(substeps)
+        or int(substeps) != substeps
+        or not 1 <= substeps <= MAX_SUBSTEPS
+    ):
+        raise InputError(f"substeps: must be a whole number 1 .. {MAX_SUBSTEPS}, got {substeps!r}")
+    if duration is None:
+        return float(rate), 0, int(substeps)
+    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.number)):
+        raise InputError(f"duration: must be a number (s), got {duration!r}")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise InputError(f"duration: must be positive and finite (s), got {duration!r}")
+    periods = duration * rate
+    if periods > MAX_PERIODS:
+        raise InputError(
+            f"duration: {duration:g} s at {rate:g} Hz is {periods:.3g} control periods; "
+            f"at most {MAX_PERIODS:g} can be simulated in one run"
+        )
+    if round(periods) < 1:
+        raise InputError(f"duration: {duration:g} s at {rate:g} Hz is less than one control period")
+    return float(rate), int(round(periods)), int(substeps)
 
 
 def simulate(
@@ -56,15 +103,19 @@ def simulate(
         progress: optional tqdm-like object with ``update(n)``.
         divergence: the run stops when the plant is this far (m, or rad of SO(3) error) from
             the reference, or its state is no longer finite; the result then ends there and
-            ``result.diverged_at`` holds the time (None for a complete run).
+            ``result.diverged_at`` holds the time (None for a complete run),
+            ``result.stop_reason`` why and ``result.final_status`` the controller's status at
+            the step it stopped on (its row is not in the result).
+
+    Raises :class:`InputError` for a run that cannot be computed (:func:`check_run`).
     """
-    if not (rate > 0 and math.isfinite(rate)):
-        raise InputError(f"simulate: rate must be positive (Hz), got {rate}")
+    T = reference.duration if duration is None else duration
+    try:
+        rate, K, substeps = check_run(rate, T, substeps)
+    except InputError as exc:
+        raise InputError(f"simulate: {exc}") from None
+    T = float(T)
     dt = 1.0 / rate
-    T = float(reference.duration if duration is None else duration)
-    if not (T > 0 and math.isfinite(T)):
-        raise InputError(f"simulate: duration must be positive, got {T}")
-    K = int(round(T * rate))
     model = plant if controller_model is None else controller_model
     ctrl_load = load if controller_load is None else controller_load
     controller.reset(model, reference, dt, load=ctrl_load)
@@ -90,6 +141,8 @@ def simulate(
     status = np.empty(K, dtype=object)
     zero = np.zeros(6)
     diverged_at = None
+    stop = "complete"
+    final_status = ControllerStatus.OK.value
     for k in range(K):
         t = k * dt
         p, R, v, om = pl.x[0:3].copy(), pl.R, pl.x[12:15].copy(), pl.x[15:18].copy()
@@ -98,16 +151,23 @@ def simulate(
         c0 = time.perf_counter()
         tau = np.asarray(controller.step(t, Xm, Xdm), dtype=float)
         ctime[k] = time.perf_counter() - c0
-        status[k] = ControllerStatus(getattr(controller, "status", ControllerStatus.OK)).value
+        st = ControllerStatus(getattr(controller, "status", ControllerStatus.OK))
+        finite = bool(np.all(np.isfinite(tau)))
+        if not finite and st is ControllerStatus.OK:  # a controller that did not say so
+            st = ControllerStatus.NON_FINITE_OUTPUT
+        status[k] = final_status = st.value
         w = zero if load is None else np.asarray(load(t, X_true), dtype=float)
         Xr = reference.sample(t)[0]
-        if _diverged(X_true, R, Xr, divergence) or not np.all(np.isfinite(tau)):
-            diverged_at = t
+        if not finite:
+            diverged_at, stop = t, f"controller output not finite ({st.value})"
+            break
+        if _diverged(X_true, R, Xr, divergence):
+            diverged_at, stop = t, f"diverged: pose more than {divergence:g} from the reference"
             break
         try:
             tens, lo, hi = pl.step(tau, w)
         except np.linalg.LinAlgError:
-            diverged_at = t
+            diverged_at, stop = t, "diverged: singular plant dynamics"
             break
         out["X"][k], out["twist"][k] = X_true, np.r_[v, om]
         out["X_ref"][k] = Xr
@@ -139,6 +199,8 @@ def simulate(
             "unilateral": unilateral,
             "duration": T,
             "diverged_at": diverged_at,
+            "stop_reason": stop,
+            "final_status": final_status,
         },
     )
 

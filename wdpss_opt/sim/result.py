@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..rotations import attack_angle, rot_zyx_np, rotation_angle
 from ..signals import ControllerStatus
 from .events import SlackEvent
@@ -51,6 +54,36 @@ class SimResult:
         return self.info.get("diverged_at")
 
     @property
+    def stop_reason(self) -> str:
+        """Why the run ended: "complete", or what stopped it (divergence, non-finite output)."""
+        return str(self.info.get("stop_reason", "complete"))
+
+    @property
+    def final_status(self) -> str:
+        """The controller's status at its last step (a ``ControllerStatus`` value); when the run
+        stopped early, that of the step it stopped on, whose row is not in the arrays."""
+        if "final_status" in self.info:
+            return str(self.info["final_status"])
+        return str(self.status[-1]) if self.status.size else ControllerStatus.OK.value
+
+    def status_counts(self) -> dict[str, int]:
+        """Control periods per controller status (the rows, plus the step a run stopped on)."""
+        vals, counts = np.unique(self.status.astype(str), return_counts=True)
+        out = {str(v): int(c) for v, c in zip(vals, counts, strict=True)}
+        if self.diverged_at is not None:
+            out[self.final_status] = out.get(self.final_status, 0) + 1
+        return out
+
+    def first_degraded_at(self) -> float | None:
+        """Time (s) of the first step whose status was not OK (None if every step was)."""
+        bad = np.nonzero(self.status.astype(str) != ControllerStatus.OK.value)[0]
+        if bad.size:
+            return float(self.t[bad[0]])
+        if self.diverged_at is not None and self.final_status != ControllerStatus.OK.value:
+            return float(self.diverged_at)
+        return None
+
+    @property
     def slack_events(self) -> int:
         """Number of times a wire went slack in the plant."""
         return sum(1 for e in self.events if e.kind == "slack")
@@ -92,12 +125,23 @@ class SimResult:
         return int(np.sum(self.status != ControllerStatus.OK.value))
 
     def save_npz(self, path: str | Path) -> Path:
-        """Write t, X, X_ref, tau, tensions, slack_events (count) and extras to an .npz file."""
+        """Write the run to an ``.npz`` file (:meth:`load_npz` reads it back).
+
+        Arrays per control period: t, X, R, twist, X_ref, tau, tensions, tension_lo,
+        tension_hi, attack_error, orientation_error, controller_time, status. Every wire event
+        with its time, wire (0-based) and kind: event_time, event_wire, event_kind ("slack" or
+        "retension"), event_value (the would-be tension in N, or the impulse in N s); the
+        counts slack_events and slack_times as before; controller, t_min, t_max,
+        negative_tension_steps, and info (JSON: rate, substeps, duration, diverged_at,
+        stop_reason, final_status).
+        """
         path = Path(path)
+        ev = self.events
         np.savez(
             path,
             t=self.t,
             X=self.X,
+            R=self.R,
             X_ref=self.X_ref,
             tau=self.tau,
             tensions=self.tensions,
@@ -108,8 +152,82 @@ class SimResult:
             attack_error=self.attack_error(),
             orientation_error=self.orientation_error(),
             slack_times=self.slack_times,
+            event_time=np.array([e.time for e in ev], dtype=float),
+            event_wire=np.array([e.wire for e in ev], dtype=np.int64),
+            event_kind=np.array([e.kind for e in ev], dtype="<U9"),
+            event_value=np.array([e.tension for e in ev], dtype=float),
             controller=np.array(self.controller),
             controller_time=self.controller_time,
             status=self.status.astype(str),
+            t_min=np.asarray(self.t_min, dtype=float),
+            t_max=np.asarray(self.t_max, dtype=float),
+            negative_tension_steps=np.array(self.negative_tension_steps),
+            info=np.array(json.dumps(self.info)),
         )
         return path
+
+    @classmethod
+    def load_npz(cls, path: str | Path) -> SimResult:
+        """Read a file written by :meth:`save_npz` (:class:`InputError` naming the file and
+        what is wrong if it is not one)."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                d = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise InputError(f"{path}: not a tracking result file ({exc})") from None
+        need = (
+            "t X R twist X_ref tau tensions tension_lo tension_hi controller_time status "
+            "event_time event_wire event_kind event_value controller t_min t_max "
+            "negative_tension_steps info"
+        ).split()
+        missing = [k for k in need if k not in d]
+        if missing:
+            raise InputError(f"{path}: not a tracking result file (missing {', '.join(missing)})")
+        K = d["t"].shape[0] if d["t"].ndim == 1 else -1
+        n = d["tau"].shape[1] if d["tau"].ndim == 2 else -1
+        shapes = {
+            "X": (K, 6), "R": (K, 3, 3), "twist": (K, 6), "X_ref": (K, 6), "tau": (K, n),
+            "tensions": (K, n), "tension_lo": (K, n), "tension_hi": (K, n),
+            "controller_time": (K,), "status": (K,), "t_min": (n,), "t_max": (n,),
+        }  # fmt: skip
+        for k, shape in shapes.items():
+            if K < 0 or n < 0 or d[k].shape != shape:
+                raise InputError(f"{path}: {k}: shape {d[k].shape}, expected {shape}")
+        m = d["event_time"].shape
+        kinds = d["event_kind"].astype(str)
+        if not (d["event_wire"].shape == kinds.shape == d["event_value"].shape == m):
+            raise InputError(f"{path}: event_*: arrays of different lengths")
+        if not set(kinds.tolist()) <= {"slack", "retension"}:
+            raise InputError(f"{path}: event_kind: kinds other than slack and retension")
+        try:
+            info = json.loads(str(d["info"]))
+        except ValueError:
+            raise InputError(f"{path}: info: not JSON") from None
+        if not isinstance(info, dict):
+            raise InputError(f"{path}: info: not a JSON object")
+        events = [
+            SlackEvent(float(a), int(b), str(c), float(v))
+            for a, b, c, v in zip(
+                d["event_time"], d["event_wire"], kinds, d["event_value"], strict=True
+            )
+        ]
+        return cls(
+            controller=str(d["controller"]),
+            t=d["t"].astype(float),
+            X=d["X"].astype(float),
+            R=d["R"].astype(float),
+            twist=d["twist"].astype(float),
+            X_ref=d["X_ref"].astype(float),
+            tau=d["tau"].astype(float),
+            tensions=d["tensions"].astype(float),
+            tension_lo=d["tension_lo"].astype(float),
+            tension_hi=d["tension_hi"].astype(float),
+            controller_time=d["controller_time"].astype(float),
+            status=d["status"].astype(str),
+            events=events,
+            negative_tension_steps=int(d["negative_tension_steps"]),
+            t_min=d["t_min"].astype(float),
+            t_max=d["t_max"].astype(float),
+            info=info,
+        )

@@ -27,22 +27,35 @@ __all__ = [
 ]
 
 
+def _max(a: np.ndarray) -> float:
+    """Largest entry, NaN for a run with no rows (stopped at its first step)."""
+    return float(np.max(a)) if np.size(a) else float("nan")
+
+
 def summarise(res: SimResult, reference: Any = None) -> dict[str, Any]:
-    """Figures of one run (JSON-able): attack-angle errors (deg), limits, slack, timing."""
+    """Figures of one run (JSON-able): attack-angle errors (deg), limits, slack, timing, and
+    how the controller fared: ``final_status`` (its status at its last step), ``status_counts``
+    (steps per status), ``first_degraded_at`` (s), ``stop_reason``."""
     e = np.degrees(np.abs(res.attack_error()))
     out = {
         "controller": res.controller,
         "max_attack_error_deg": float(e.max()) if e.size else float("nan"),
         "rms_attack_error_deg": float(np.sqrt(np.mean(e**2))) if e.size else float("nan"),
-        "max_orientation_error_deg": float(np.degrees(res.orientation_error().max())),
-        "max_position_error_mm": float(1e3 * res.position_error().max()),
+        "max_orientation_error_deg": _max(np.degrees(res.orientation_error())),
+        "max_position_error_mm": _max(1e3 * res.position_error()),
         "slack_events": int(res.slack_events),
         "within_limits": bool(res.within_limits()),
-        "min_tension": float(res.tension_lo.min()),
-        "max_tension": float(res.tension_hi.max()),
+        "min_tension": -_max(-res.tension_lo),
+        "max_tension": _max(res.tension_hi),
         "failed_steps": int(res.failed_steps()),
         "diverged_at": res.diverged_at,
-        "controller_us_median": float(1e6 * np.median(res.controller_time)),
+        "stop_reason": res.stop_reason,
+        "final_status": res.final_status,
+        "status_counts": res.status_counts(),
+        "first_degraded_at": res.first_degraded_at(),
+        "controller_us_median": (
+            float(1e6 * np.median(res.controller_time)) if res.t.size else float("nan")
+        ),
     }
     complete = res.t.size and res.t[-1] >= reference.duration - 1e-9 if reference else False
     if complete and hasattr(reference, "time_of") and res.diverged_at is None:

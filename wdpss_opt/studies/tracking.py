@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..control import Controller
+from ..control.base import ControllerOptionError
 from ..control.reference import PlanReference, from_scenario
 from ..control.registry import CONTROLLERS, make_controller
 from ..errors import InputError, ScenarioError
@@ -35,6 +36,7 @@ from ..fields import Fields, read_toml
 from ..geometry import perturbed_geometry
 from ..model import Robot
 from ..sim import SensorModel, SimResult, simulate
+from ..sim.loop import MAX_RATE, MAX_SUBSTEPS, MIN_RATE, check_run
 
 __all__ = ["TrackingSetup", "load_tracking", "run"]
 
@@ -87,7 +89,7 @@ class TrackingSetup:
             base_error=me.get("base_mm", 0.0) * 1e-3,
             mass_error=me.get("mass_rel", 0.0),
             inertia_error=me.get("inertia_rel", 0.0),
-            rng=int(me.get("seed", 1)),
+            rng=int(me.get("seed", 1)),  # a whole number (checked at load)
         )
         model = Robot(g)
         object.__setattr__(self, "_controller_model", model)  # frozen dataclass: cache only
@@ -128,6 +130,13 @@ def _num(src: str, field: str, v: Any, lo: float | None = None, strict: bool = F
     return Fields(src, ScenarioError).number(field, v, lo=lo, strict_lo=strict)
 
 
+def _whole(src: str, field: str, v: Any) -> int:
+    """A whole number >= 0 (a random seed): 1.7 or true is an error, not truncated."""
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise _err(src, field, f"must be a whole number >= 0, got {v!r}")
+    return v
+
+
 def load_tracking(path: str | Path) -> TrackingSetup:
     """Read a tracking file (or a planner scenario file) into a :class:`TrackingSetup`."""
     from ..scenario import load_scenario
@@ -165,7 +174,7 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
     if not isinstance(ctrls, list) or not ctrls:
         raise _err(src, "controllers", "must be a non-empty list of controller names")
     for c in ctrls:
-        if c not in CONTROLLERS:
+        if not isinstance(c, str) or c not in CONTROLLERS:
             raise _err(
                 src, "controllers", f"unknown controller {c!r} (valid: {', '.join(CONTROLLERS)})"
             )
@@ -174,11 +183,25 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
         options[name] = dict(_keys(src, name, data.get(name, {}), set(entry.options)))
     simd = _keys(src, "simulation", data.get("simulation", {}), _SIM)
     rate = _num(src, "simulation.rate_hz", simd.get("rate_hz", 1000.0), 0.0, strict=True)
+    if not MIN_RATE <= rate <= MAX_RATE:
+        raise _err(
+            src,
+            "simulation.rate_hz",
+            f"must be within {MIN_RATE:g} .. {MAX_RATE:g} Hz, got {rate:g}",
+        )
     sub = simd.get("substeps", 4)
-    if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
-        raise _err(src, "simulation.substeps", f"must be a whole number >= 1, got {sub!r}")
+    if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= MAX_SUBSTEPS:
+        raise _err(
+            src, "simulation.substeps", f"must be a whole number 1 .. {MAX_SUBSTEPS}, got {sub!r}"
+        )
     dur = simd.get("duration")
     dur = None if dur is None else _num(src, "simulation.duration", dur, 0.0, strict=True)
+    # the run must be computable: at least one, at most MAX_PERIODS control periods
+    try:
+        check_run(rate, reference.duration + 2.0 / rate if dur is None else dur, sub)
+    except InputError as exc:
+        field = "simulation.rate_hz" if dur is None else "simulation.duration"
+        raise _err(src, field, str(exc).removeprefix("duration: ")) from None
     uni = simd.get("unilateral", True)
     if not isinstance(uni, bool):
         raise _err(src, "simulation.unilateral", "must be true or false")
@@ -200,13 +223,15 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
             math.radians(_num(src, "sensor.rate_noise[1]", rn[1], 0.0)),
         ),
         delay=delay,
-        seed=int(_num(src, "sensor.seed", sd.get("seed", 0), 0.0)),
+        seed=_whole(src, "sensor.seed", sd.get("seed", 0)),
     )
     me = _keys(src, "model_error", data.get("model_error", {}), _MODEL_ERR)
     model_error = {}
     for k in _MODEL_ERR:
-        if k in me:
-            lo = 0.0 if k in ("attach_mm", "base_mm", "seed") else -0.99
+        if k == "seed" and k in me:
+            model_error[k] = _whole(src, "model_error.seed", me[k])
+        elif k in me:
+            lo = 0.0 if k in ("attach_mm", "base_mm") else -0.99
             model_error[k] = _num(src, f"model_error.{k}", me[k], lo)
     setup = TrackingSetup(
         name=str(data.get("name", sc.name)),
@@ -227,6 +252,8 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
     for name in CONTROLLERS:  # fail now, not in the middle of a batch
         try:
             make_controller(name, options[name])
+        except ControllerOptionError as exc:
+            raise _err(src, f"{name}.{exc.option}", exc.reason) from None
         except InputError as exc:
             raise _err(src, name, str(exc)) from None
     return setup
