@@ -401,10 +401,17 @@ _paths = st.sampled_from(
 )
 def test_property_cli_arguments(cmd, opt, value, path, tmp_path_factory, capsys, monkeypatch):
     import wdpss_opt.planning
+    import wdpss_opt.studies
     import wdpss_opt.workspace
 
     monkeypatch.setattr(wdpss_opt.planning, "plan", _no_solve)  # argument checks only
     monkeypatch.setattr(wdpss_opt.workspace, "analyse", _no_solve)
+    real_run = wdpss_opt.studies.run
+
+    def short_run(setup, name, duration=None, **kw):  # a valid --duration of hours: 2 ms
+        return real_run(setup, name, duration=min(duration, 0.002), **kw)
+
+    monkeypatch.setattr(wdpss_opt.studies, "run", short_run)
     d = tmp_path_factory.mktemp("cli")
     (d / "file.txt").write_text("x")
     path = path.format(d=d, f=d / "file.txt")

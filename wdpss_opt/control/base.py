@@ -202,11 +202,11 @@ class Controller:
         if Xr is None:
             Xr = np.asarray(self.reference.sample(t)[0], dtype=float)
         lim_p, lim_a = self.error_limit
-        dp = float(np.linalg.norm(Xr[:3] - X[:3]))
-        d = np.abs((X[3:] - Xr[3:] + np.pi) % (2 * np.pi) - np.pi)
+        x, xr = X.tolist(), Xr.tolist()  # six numbers: plain floats are ~20x faster than numpy
+        dp = math.sqrt(sum((xr[i] - x[i]) ** 2 for i in range(3)))
         # the SO(3) angle is at most the sum of the three Euler-angle differences (each factor
         # of R = Rz Ry Rx is a rotation by that angle; the metric is bi-invariant)
-        da = float(d.sum())
+        da = sum(abs((x[i] - xr[i] + math.pi) % (2 * math.pi) - math.pi) for i in range(3, 6))
         if da > lim_a:
             da = float(rotation_angle(rot_zyx_np(Xr[3:]).T @ rot_zyx_np(X[3:])))
         if dp <= lim_p and da <= lim_a:
