@@ -432,3 +432,33 @@ def test_run_duration_follows_a_rate_override(monkeypatch):
     assert seen["rate"] == 500.0
     # the run covers the reference plus two periods of the rate actually used
     assert seen["T"] == pytest.approx(setup.reference.duration + 2.0 / 500.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("rate, ramp", [(0.157, 1.0), (2.0, 1.0), (5.0, 1.0), (0.5, 0.0)])
+def test_ramp_reference_is_the_planners_also_when_the_ramps_overlap(rate, ramp):
+    """Ramp takes the scenario's ramp_motion: the same profile for overlapping ramps (ramp-ramp,
+    issue 11: a 57 deg jump at rate 5 before), the scalar path equal to the array path, the
+    derivatives equal to finite differences, and the angle monotone between start and end."""
+    from wdpss_opt.control import Ramp
+    from wdpss_opt.scenario import ramp_profile
+
+    a0, a1 = math.radians(-45), math.radians(45)
+    ref = Ramp(a0, a1, rate=rate, ramp=ramp, hold_before=0.3)
+    T = abs(a1 - a0) / rate + ramp
+    assert ref.duration == pytest.approx(T + 0.3, abs=1e-15)
+    t = np.linspace(0.0, ref.duration, 4001)
+    ang = ref.angle_at(t)
+    np.testing.assert_allclose(ang, ramp_profile(t - 0.3, a0, a1, T, ramp), atol=1e-15)
+    assert np.all(np.diff(ang) >= -1e-15) and ang[0] == a0 and ang[-1] == pytest.approx(a1)
+    X, Xd, Xdd, _ = ref.sample(t)
+    for k in range(0, t.size, 97):
+        Xs, Xds, Xdds, _ = ref.sample(float(t[k]))
+        np.testing.assert_allclose(
+            [Xs[4], Xds[4], Xdds[4]], [X[k, 4], Xd[k, 4], Xdd[k, 4]], atol=1e-13
+        )
+    assert np.abs(Xd[:, 4]).max() <= rate * (1 + 1e-12)
+    if ramp > 0:
+        h = 1e-6
+        tm = t[5:-5]
+        fd = (ref.angle_at(tm + h) - ref.angle_at(tm - h)) / (2 * h)
+        np.testing.assert_allclose(ref.sample(tm)[1][:, 4], fd, atol=1e-7)

@@ -182,23 +182,25 @@ class Sweep:
         return ramp_profile(t, self.angles[0], self.angles[1], T, self.ramp)
 
 
-def ramp_motion(
-    t, a0: float, a1: float, T: float, ramp: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ramp_motion(t, a0: float, a1: float, T: float, ramp: float) -> tuple:
     """Angle, rate and acceleration of :func:`ramp_profile` at times ``t`` (closed form).
 
-    Rate and acceleration are zero outside ``[0, T]`` (at rest before and after).
+    Rate and acceleration are zero outside ``[0, T]`` (at rest before and after). ``t`` a float
+    gives three floats (the controllers' 1 kHz path, without numpy overhead); an array gives
+    three arrays. The one home of the ramp formula (the planner's sweeps and
+    :class:`wdpss_opt.control.Ramp` both use it).
     """
     if not (T > 0 and math.isfinite(T)) or not (ramp >= 0) or not math.isfinite(ramp):
         raise ValueError(f"ramp_profile: needs T > 0 and ramp >= 0 s, got T = {T}, ramp = {ramp}")
+    r = min(float(ramp), 0.5 * T)  # overlapping ramps: no cruise, each ramp half the duration
+    w = (a1 - a0) / (T - r)
+    if isinstance(t, float | int):
+        return _ramp_scalar(float(t), a0, a1, T, r, w)
     t = np.asarray(t, dtype=float)
     moving = (t >= 0.0) & (t <= T)
     t = np.clip(t, 0.0, T)
-    r = min(float(ramp), 0.5 * T)  # overlapping ramps: no cruise, each ramp half the duration
     if r <= 0:
-        w = (a1 - a0) / T
         return a0 + w * t, np.where(moving, w, 0.0), np.zeros_like(t)
-    w = (a1 - a0) / (T - r)
 
     def up(s):  # angle, rate, acceleration during the first s seconds of a ramp
         s = np.clip(s, 0.0, r)
@@ -213,6 +215,23 @@ def ramp_motion(
     rate = np.where(first, v0, np.where(last, v1, w))
     acc = np.where(first, acc0, np.where(last, -acc1, 0.0))
     return angle, np.where(moving, rate, 0.0), np.where(moving, acc, 0.0)
+
+
+def _ramp_scalar(t: float, a0: float, a1: float, T: float, r: float, w: float) -> tuple:
+    """:func:`ramp_motion` for one time, in plain floats (the same formula, term by term)."""
+    moving = 0.0 <= t <= T
+    t = min(max(t, 0.0), T)
+    if r <= 0:
+        return a0 + w * t, (w if moving else 0.0), 0.0
+    if t < r or t > T - r:
+        s = t if t < r else T - t
+        c, sn = math.cos(2 * math.pi * s / r), math.sin(2 * math.pi * s / r)
+        th = w * (s * s / (2 * r) + r / (4 * math.pi**2) * (c - 1))
+        v, acc = w * (s / r - sn / (2 * math.pi)), w / r * (1 - c)
+        angle, acc = (a0 + th, acc) if t < r else (a1 - th, -acc)
+    else:
+        angle, v, acc = a0 + w * r / 2 + w * (t - r), w, 0.0
+    return (angle, v, acc) if moving else (angle, 0.0, 0.0)
 
 
 def ramp_profile(t, a0: float, a1: float, T: float, ramp: float) -> np.ndarray:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..scenario import ramp_motion
 
 __all__ = [
     "SetPoint",
@@ -96,7 +97,9 @@ class Ramp(_AxisReference):
     and ends at rest. It is the planner's reference (``wdpss_opt.scenario.ramp_profile``), with its
     derivatives in closed form. Duration ``hold_before + |end - start| / rate + ramp +
     hold_after``. The position and the other two angles stay at ``X0`` (default (0, 0, 1) m, level).
-    ``ramp = 0`` gives the paper's literal constant rate (a velocity step at both ends).
+    ``ramp = 0`` gives the paper's literal constant rate (a velocity step at both ends). When
+    the ramps would overlap (``|end - start| / rate < ramp``) the profile is ramp-ramp, as the
+    planner's (:func:`wdpss_opt.scenario.ramp_motion`, the one home of the formula).
     """
 
     def __init__(
@@ -116,11 +119,6 @@ class Ramp(_AxisReference):
             raise InputError("Ramp: ramp and holds must be >= 0 s")
         if not (math.isfinite(start) and math.isfinite(end)) or start == end:
             raise InputError(f"Ramp: start and end must be finite and differ, got {start}, {end}")
-        if abs(end - start) / rate < ramp:
-            raise InputError(
-                f"Ramp: the ramps ({ramp} s each) do not fit: the cruise at {rate} "
-                f"rad/s takes only {abs(end - start) / rate:.3g} s"
-            )
         self.axis, self.axis_index = axis, _axis_index(axis)
         self.start, self.end = float(start), float(end)
         self.sign = 1.0 if end > start else -1.0
@@ -134,46 +132,11 @@ class Ramp(_AxisReference):
         self.X0 = X0.copy()
         self.X0[self.axis_index] = self.start
 
-    def _up(self, s: np.ndarray):
-        w, r = self.rate, self.ramp
-        c, sn = np.cos(2 * np.pi * s / r), np.sin(2 * np.pi * s / r)
-        th = w * (s * s / (2 * r) + r / (4 * np.pi**2) * (c - 1.0))
-        return th, w * (s / r - sn / (2 * np.pi)), w / r * (1.0 - c)
-
     def _profile(self, t: np.ndarray):
-        w, r, T = self.rate, self.ramp, self.ramp_time
-        total = abs(self.end - self.start)
-        s = np.clip(t - self.hold_before, 0.0, T)
-        th = w * r / 2 + w * (s - r)
-        rt = np.full_like(s, w)
-        ac = np.zeros_like(s)
-        if r > 0:
-            m1, m3 = s < r, s > T - r
-            a1, b1, c1 = self._up(s[m1])
-            th[m1], rt[m1], ac[m1] = a1, b1, c1
-            a3, b3, c3 = self._up(T - s[m3])
-            th[m3], rt[m3], ac[m3] = total - a3, b3, -c3
-        moving = (t >= self.hold_before) & (t <= self.hold_before + T)
-        rt = np.where(moving, rt, 0.0)
-        ac = np.where(moving, ac, 0.0)
-        return self.start + self.sign * th, self.sign * rt, self.sign * ac
+        return ramp_motion(t - self.hold_before, self.start, self.end, self.ramp_time, self.ramp)
 
     def _profile_scalar(self, t: float) -> tuple[float, float, float]:
-        w, r, T = self.rate, self.ramp, self.ramp_time
-        s = min(max(t - self.hold_before, 0.0), T)
-        moving = self.hold_before <= t <= self.hold_before + T
-        if r > 0 and (s < r or s > T - r):
-            u = s if s < r else T - s
-            c, sn = math.cos(2 * math.pi * u / r), math.sin(2 * math.pi * u / r)
-            up = w * (u * u / (2 * r) + r / (4 * math.pi**2) * (c - 1.0))
-            rt, ac = w * (u / r - sn / (2 * math.pi)), w / r * (1.0 - c)
-            th = up if s < r else abs(self.end - self.start) - up
-            ac = ac if s < r else -ac
-        else:
-            th, rt, ac = w * r / 2 + w * (s - r), w, 0.0
-        if not moving:
-            rt = ac = 0.0
-        return self.start + self.sign * th, self.sign * rt, self.sign * ac
+        return ramp_motion(t - self.hold_before, self.start, self.end, self.ramp_time, self.ramp)
 
     def time_of(self, angle: Any) -> np.ndarray:
         """Time(s) at which the reference passes ``angle`` (rad), by bisection."""
