@@ -26,6 +26,7 @@ enumerating the active sets of at most ``n - 6`` constraints (:func:`min_norm_nu
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Any
 
 import casadi as ca
@@ -134,36 +135,32 @@ def paper_pd_law_function(robot: Robot, Kp: Any, Kv: Any) -> ca.Function:
     )
 
 
-class _Subsets:
-    """Active sets of at most r constraints out of m, grouped by size (cached per (m, r))."""
-
-    _cache: dict[tuple[int, int], list[np.ndarray]] = {}
-
-    @classmethod
-    def get(cls, m: int, r: int) -> list[np.ndarray]:
-        key = (m, r)
-        if key not in cls._cache:
-            total = sum(len(list(itertools.combinations(range(m), k))) for k in range(1, r + 1))
-            if total > 200_000:
-                raise InputError(
-                    f"min_norm_nullspace: redundancy {r} with {m} bounds gives "
-                    f"{total} active sets; too many to enumerate"
-                )
-            cls._cache[key] = [
-                np.array(list(itertools.combinations(range(m), k))) for k in range(1, r + 1)
-            ]
-        return cls._cache[key]
+def active_sets(m: int, r: int) -> tuple | list[np.ndarray]:
+    """Index tables of the active sets :func:`min_norm_nullspace` enumerates for m bounds and a
+    null space of dimension r: for r = 2 the pairs ``(i, j)``, else every set of at most r bounds
+    grouped by size. Pure combinatorics: build once (e.g. in a controller's set-up) and pass as
+    ``sets``."""
+    if r == 2:
+        return np.triu_indices(m, 1)
+    total = sum(math.comb(m, k) for k in range(1, r + 1))
+    if total > 200_000:
+        raise InputError(
+            f"min_norm_nullspace: redundancy {r} with {m} bounds gives "
+            f"{total} active sets; too many to enumerate"
+        )
+    return [np.array(list(itertools.combinations(range(m), k))) for k in range(1, r + 1)]
 
 
 def min_norm_nullspace(
-    N: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float = 1e-9
+    N: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float = 1e-9, sets=None
 ) -> tuple[np.ndarray, bool]:
     """Exact ``argmin |lam|`` s.t. ``lo <= N lam <= hi`` (N with orthonormal columns).
 
     Returns ``(v = N lam, feasible)``. The optimum is the minimum-norm point of the affine set of
     some active set of at most r = N.shape[1] bounds (KKT), so enumerating those sets, keeping
     the feasible candidates and taking the shortest is exact. If none is feasible, the candidate
-    with the smallest worst violation is returned with ``feasible = False``.
+    with the smallest worst violation is returned with ``feasible = False``. ``sets``:
+    :func:`active_sets` of ``(2 n, r)``, built here when not given.
     """
     n, r = N.shape
     G = np.vstack([N, -N])  # G lam >= h
@@ -171,7 +168,9 @@ def min_norm_nullspace(
     scale = tol * (1.0 + np.abs(h).max())
     if np.all(h <= scale):
         return np.zeros(n), True
-    lam = _candidates_2(G, h) if r == 2 else _candidates(G, h, r)
+    if sets is None:
+        sets = active_sets(G.shape[0], r)
+    lam = _candidates_2(G, h, sets) if r == 2 else _candidates(G, h, r, sets)
     viol = (h[None, :] - lam @ G.T).max(axis=1)
     feas = viol <= scale
     if np.any(feas):
@@ -182,10 +181,10 @@ def min_norm_nullspace(
     return N @ lam[k], False
 
 
-def _candidates(G: np.ndarray, h: np.ndarray, r: int) -> np.ndarray:
+def _candidates(G: np.ndarray, h: np.ndarray, r: int, subsets: list) -> np.ndarray:
     """Minimum-norm points of every active set of at most r constraints (general r)."""
     cands = [np.zeros((1, r))]
-    for S in _Subsets.get(G.shape[0], r):
+    for S in subsets:
         GS, hS = G[S], h[S]  # (m, k, r), (m, k)
         gram = GS @ np.swapaxes(GS, 1, 2)
         ok = np.abs(np.linalg.det(gram)) > 1e-12
@@ -195,10 +194,9 @@ def _candidates(G: np.ndarray, h: np.ndarray, r: int) -> np.ndarray:
     return np.vstack(cands)
 
 
-def _candidates_2(G: np.ndarray, h: np.ndarray) -> np.ndarray:
+def _candidates_2(G: np.ndarray, h: np.ndarray, pairs: tuple) -> np.ndarray:
     """Candidates for a two-dimensional null space (n = 8 wires), closed-form and vectorised."""
-    m = G.shape[0]
-    i, j = np.triu_indices(m, 1)
+    i, j = pairs
     gx, gy = G[:, 0], G[:, 1]
     g2 = gx * gx + gy * gy
     single = (h / g2)[:, None] * G
@@ -237,6 +235,7 @@ class PaperPD(Controller):
         self._n = n
         self._lo = np.asarray(self.model.tension_min) + self.margin
         self._hi = np.asarray(self.model.tension_max) - self.margin
+        self._sets = active_sets(2 * n, n - 6) if n > 6 else None
 
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         Xr, Xdr, _, _ = self.reference.sample(t)
@@ -245,7 +244,7 @@ class PaperPD(Controller):
         JT = JTf.reshape(6, self._n, order="F")
         _, _, Vt = np.linalg.svd(JT)
         N = Vt[6:].T
-        v, ok = min_norm_nullspace(N, self._lo - t_pred, self._hi - t_pred)
+        v, ok = min_norm_nullspace(N, self._lo - t_pred, self._hi - t_pred, sets=self._sets)
         if ok:
             self.set_status(ControllerStatus.OK)
         else:
