@@ -145,3 +145,56 @@ def test_fk_roundtrip_property(dp, da):
     X = rob.home + np.r_[dp, np.deg2rad(da)]
     res = rob.fk(rob.lengths(X), near=X)
     assert np.abs(res.X - X).max() <= 1e-9
+
+
+# --------------------------------------------------------------------------- issue 11
+@pytest.mark.parametrize("offset", [0.005, 0.02, 1.0])
+def test_closed_form_checks_the_tolerance(robot, offset):
+    """Issue 11: method="closed" returned a pose 9.97 mm off (home + 5 mm) or 1.15 m off
+    (+1 m) with converged=True. The closed form fits 6 of the 8 lengths; the RMS over all 8
+    is now checked against tol: the error reports the RMS of the branch it picked, equal to
+    the one computed here from fk_all's branches."""
+    ell = robot.lengths(robot.home) + offset
+    branches = robot.fk_all(ell)
+    with pytest.raises(KinematicsError, match="inconsistent") as e:
+        robot.fk(ell, method="closed")
+    rms = [np.sqrt(np.mean((robot.lengths(b.X) - ell) ** 2)) for b in branches]
+    assert e.value.rms == pytest.approx(min(rms, key=lambda r: abs(r - e.value.rms)), rel=1e-12)
+    assert e.value.rms > e.value.tol == 1e-3
+    assert e.value.rms >= 0.5 * offset  # the lengths are about offset off
+    # a loose enough tol accepts the same branch and reports its residuals
+    res = robot.fk(ell, method="closed", tol=2 * e.value.rms)
+    assert res.residual_rms == pytest.approx(e.value.rms, rel=1e-12)
+    assert res.residual_max == pytest.approx(np.abs(robot.lengths(res.X) - ell).max())
+
+
+def test_closed_form_consistent_lengths_still_pass(robot):
+    X = robot.home + np.r_[0.02, -0.01, 0.03, 0.1, 0.2, -0.1]
+    res = robot.fk(robot.lengths(X), method="closed", tol=1e-9)
+    assert np.abs(res.X - X).max() <= 1e-9 and res.converged and res.residual_rms <= 1e-9
+
+
+BAD_FK = [
+    (dict(lengths=np.full(8, 1e300)), KinematicsError, "wire 1: length 1e+300 m is above"),
+    (dict(lengths="abc"), InputError, "lengths: expected real numbers, got text"),
+    (dict(lengths=np.ones(8) + 0j), InputError, "lengths: expected real numbers, got complex"),
+    (dict(lengths=[None] * 8), KinematicsError, "lengths contain non-finite values"),
+    (dict(tol=float("nan")), InputError, "tol: expected a finite positive"),
+    (dict(tol=-1.0), InputError, "tol: expected a finite positive"),
+    (dict(tol=0.0), InputError, "tol: expected a finite positive"),
+    (dict(tol="1mm"), InputError, "tol: expected a positive number"),
+    (dict(near="home"), InputError, "near: expected real numbers, got text"),
+    (dict(near=np.full(6, np.inf)), InputError, "near: expected a finite pose"),
+    (dict(method=3), InputError, "method: 3 is not one of"),
+]
+
+
+@pytest.mark.parametrize(("kw", "exc", "message"), BAD_FK)
+@pytest.mark.parametrize("method", ["auto", "closed", "numeric"])
+def test_fk_bad_arguments(robot, kw, exc, message, method):
+    """Issue 11: lengths of 1e300 ('SVD did not converge'), non-numeric arguments, tol NaN
+    ('min() arg is an empty sequence') or negative: typed errors naming the argument."""
+    args = dict(lengths=robot.lengths(robot.home), method=method) | kw
+    with pytest.raises(exc) as e:
+        robot.fk(args.pop("lengths"), **args)
+    assert type(e.value) is exc and str(e.value).startswith(message), str(e.value)

@@ -249,3 +249,67 @@ def test_bad_inputs_raise():
         rob.lengths(np.r_[0, 0, np.nan, 0, 0, 0])
     with pytest.raises(InputError, match="different lengths"):
         rob.forward_dynamics(np.zeros((3, 6)), np.zeros((4, 6)), np.ones(8))
+
+
+# --------------------------------------------------------------------------- issue 11
+WRAPPERS = ["lengths", "joints", "unit_vectors", "structure_matrix", "length_jacobian"]
+BAD_X = [
+    ("home", "expected real numbers, got text"),
+    (np.zeros(6) + 1j, "expected real numbers, got complex numbers"),
+    (np.zeros(6, dtype=bool), "expected real numbers, got booleans"),
+    (np.array([0, 0, 1, 0, "a", 0], dtype=object), "expected an array of numbers"),
+    ([[0.0] * 6, [0.0] * 5], "expected an array of numbers"),
+    (np.full(6, 1e300), "has entries above 1e+150 in magnitude"),
+]
+
+
+@pytest.mark.parametrize(("X", "message"), BAD_X)
+@pytest.mark.parametrize("name", WRAPPERS)
+def test_wrappers_refuse_non_real_input(robot, name, X, message):
+    """Issue 11: strings gave numpy's ValueError, complex numbers were cut to their real part
+    silently, 1e300 gave lengths of inf and a structure matrix of zeros."""
+    with pytest.raises(InputError) as e:
+        getattr(robot, name)(X)
+    assert str(e.value) == f"{name}: X: {message}" or message in str(e.value), str(e.value)
+    assert message in str(e.value)
+
+
+@pytest.mark.parametrize("wire", range(8))
+def test_zero_length_wire_named(robot, wire):
+    """A pose that puts joint i on its base point: lengths are exact (0 for that wire, as
+    numpy computes them); everything that needs the wire's direction raises InputError naming
+    it (was NaN)."""
+    g = robot.geometry
+    X = np.zeros(6)
+    X[:3] = g.base[wire] - g.attach[wire]
+    ell = robot.lengths(X)
+    assert ell[wire] == 0.0
+    assert np.allclose(ell, np.linalg.norm(g.base - (X[:3] + g.attach), axis=1), atol=1e-15)
+    name = g.wire_names[wire]
+    calls = {
+        "structure_matrix": lambda: robot.structure_matrix(X),
+        "unit_vectors": lambda: robot.unit_vectors(X),
+        "length_jacobian": lambda: robot.length_jacobian(X),
+        "forward_dynamics": lambda: robot.forward_dynamics(X, np.zeros(6), np.ones(8)),
+        "inverse_dynamics": lambda: robot.inverse_dynamics(X, np.zeros(6), np.zeros(6)),
+        "batched": lambda: robot.structure_matrix(np.stack([robot.home, X])),
+    }
+    for what, call in calls.items():
+        with pytest.raises(InputError, match=f"wire {name} has length zero") as e:
+            call()
+        assert e.value.wire == name and e.value.wire_index == wire, what
+    with pytest.raises(InputError) as e:
+        robot.structure_matrix(np.stack([robot.home, X]))
+    assert e.value.pose_index == 1
+
+
+def test_empty_batches_and_overflowing_outputs(robot):
+    """Zero poses: empty outputs of the right shape (was CasADi's 'Degenerate map'); inputs
+    up to the 1e150 bound are computed (a far pose: unit vectors exactly towards the bases)."""
+    assert robot.lengths(np.zeros((0, 6))).shape == (0, 8)
+    assert robot.structure_matrix(np.zeros((0, 6))).shape == (0, 6, 8)
+    assert robot.forward_dynamics(np.zeros((0, 6)), np.zeros(6), np.ones(8)).shape == (0, 6)
+    w, f = robot.inverse_dynamics(np.zeros((0, 6)), np.zeros(6), np.zeros(6))
+    assert w.shape == (0, 6) and f.shape == (0, 8)
+    X = np.r_[1e140, 0, 0, 0, 0, 0]
+    assert np.allclose(robot.unit_vectors(X)[0], -1.0)

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import InputError, KinematicsError, TopologyError
 from ..rotations import euler_zyx_from_matrix, rot_zyx_np, rotation_angle, skew_np, wrap_angles_np
+from .arrays import real_array
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -138,8 +139,14 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + (1 - c) * K @ K
 
 
+MAX_LENGTH = 1e6
+"""Longest wire length (m) forward kinematics accepts: the closed form squares lengths and
+differences of squares (1e300 overflowed, "SVD did not converge"); no wind-tunnel rig has a
+wire of a thousand kilometres."""
+
+
 def _check_lengths(robot: Robot, lengths) -> np.ndarray:
-    ell = np.asarray(lengths, dtype=float)
+    ell = real_array("lengths", lengths)
     if ell.shape != (robot.n_wires,):
         raise InputError(f"lengths: expected shape ({robot.n_wires},), got {ell.shape}")
     if not np.all(np.isfinite(ell)):
@@ -147,7 +154,41 @@ def _check_lengths(robot: Robot, lengths) -> np.ndarray:
     if np.any(ell <= 0):
         bad = [i + 1 for i in np.nonzero(ell <= 0)[0]]
         raise KinematicsError(f"wire lengths must be positive; wires {bad} are not")
+    if np.any(ell > MAX_LENGTH):
+        i = int(np.argmax(ell))
+        raise KinematicsError(
+            f"wire {i + 1}: length {ell[i]:.3g} m is above {MAX_LENGTH:g} m, beyond any pose "
+            "this rig can reach"
+        )
     return ell
+
+
+def _check_tol(tol) -> float:
+    try:
+        t = float(tol)
+    except (TypeError, ValueError):
+        raise InputError(f"tol: expected a positive number (m), got {tol!r}") from None
+    if not (np.isfinite(t) and t > 0):
+        raise InputError(f"tol: expected a finite positive RMS length residual (m), got {tol!r}")
+    return t
+
+
+def _inconsistent(rms: float, tol: float, method: str) -> KinematicsError:
+    err = KinematicsError(
+        f"lengths are inconsistent: the best pose ({method}) leaves an RMS length residual of "
+        f"{rms * 1e3:.3g} mm (tolerance {tol * 1e3:.3g} mm); no pose produces them"
+    )
+    err.rms = rms
+    err.tol = tol
+    err.method = method
+    return err
+
+
+def _hint(name: str, X) -> np.ndarray:
+    hint = np.array(real_array(name, X), dtype=float)
+    if hint.shape != (6,) or not np.all(np.isfinite(hint)) or np.abs(hint).max() > 1e150:
+        raise InputError(f"{name}: expected a finite pose of shape (6,), got {hint.tolist()}")
+    return hint
 
 
 def fk_all(robot: Robot, lengths) -> list[FKBranch]:
@@ -235,8 +276,15 @@ def fk_numeric(robot: Robot, lengths, X0=None, tol: float = 1e-3, max_iter: int 
     :class:`KinematicsError`. Converged means the step fell below 1e-13 (relative).
     """
     ell = _check_lengths(robot, lengths)
+    tol = _check_tol(tol)
+    try:
+        max_iter = int(max_iter)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"max_iter: expected a positive integer, got {max_iter!r}") from None
+    if max_iter < 1:
+        raise InputError(f"max_iter: expected a positive integer, got {max_iter!r}")
     f = robot.functions["lengths_and_jacobian"]
-    X = np.array(robot.home if X0 is None else X0, dtype=float)
+    X = _hint("X0", robot.home if X0 is None else X0)
     lam = 1e-6
     l_X, J = (np.asarray(v.full()) for v in f(X))
     r = l_X[:, 0] - ell
@@ -261,11 +309,8 @@ def fk_numeric(robot: Robot, lengths, X0=None, tol: float = 1e-3, max_iter: int 
                 converged = True  # no further descent possible: at a (local) minimum
                 break
     rms = float(np.sqrt(cost / len(ell)))
-    if rms > tol:
-        raise KinematicsError(
-            f"lengths are inconsistent: the best pose leaves an RMS length residual of "
-            f"{rms * 1e3:.3g} mm (tolerance {tol * 1e3:.3g} mm); no pose produces them"
-        )
+    if not rms <= tol:
+        raise _inconsistent(rms, tol, "numeric")
     X[3:] = wrap_angles_np(X[3:])
     return FKResult(X, float(np.abs(r).max()), rms, it, converged, "numeric")
 
@@ -279,13 +324,14 @@ def fk(robot: Robot, lengths, near=None, method: str = "auto", tol: float = 1e-3
         method: ``"closed"`` (closed form only), ``"numeric"`` (least squares from ``near``),
             or ``"auto"`` (closed form where the topology allows, polished by least squares over
             all n lengths; numeric otherwise).
-        tol: largest RMS length residual (m) accepted as consistent.
+        tol: largest RMS length residual (m) over all n lengths accepted as consistent
+            (finite, > 0), for every method: a larger one raises :class:`KinematicsError`
+            (its ``rms`` and ``tol`` attributes give both numbers).
     """
-    if method not in ("auto", "closed", "numeric"):
+    if not isinstance(method, str) or method not in ("auto", "closed", "numeric"):
         raise InputError(f"method: {method!r} is not one of 'auto', 'closed', 'numeric'")
-    hint = np.array(robot.home if near is None else near, dtype=float)
-    if hint.shape != (6,) or not np.all(np.isfinite(hint)):
-        raise InputError(f"near: expected a finite pose of shape (6,), got {hint}")
+    tol = _check_tol(tol)
+    hint = _hint("near", robot.home if near is None else near)
     if method == "numeric":
         return fk_numeric(robot, lengths, hint, tol=tol)
     try:
@@ -297,16 +343,11 @@ def fk(robot: Robot, lengths, near=None, method: str = "auto", tol: float = 1e-3
     good = [b for b in branches if b.residual <= max(10 * tol, branches[0].residual * 1.5)]
     best = min(good, key=lambda b: _pose_distance(b.X, hint))
     if method == "closed":
-        ell = np.asarray(lengths, dtype=float)
+        ell = _check_lengths(robot, lengths)
         r = robot.lengths(best.X) - ell
-        return FKResult(
-            best.X,
-            float(np.abs(r).max()),
-            float(np.sqrt(np.mean(r**2))),
-            0,
-            True,
-            "closed",
-            best.label,
-        )
+        rms = float(np.sqrt(np.mean(r**2)))
+        if not rms <= tol:  # the closed form fits 6 of the n lengths: check all of them
+            raise _inconsistent(rms, tol, "closed form")
+        return FKResult(best.X, float(np.abs(r).max()), rms, 0, True, "closed", best.label)
     res = fk_numeric(robot, lengths, best.X, tol=tol)
     return dataclasses.replace(res, method="closed+numeric", branch=best.label)

@@ -21,14 +21,19 @@ import numpy as np
 from ..errors import InputError
 from ..evaluators import Workspace
 from ..geometry import Geometry
+from .arrays import nonfinite_error, real_array
 from .expressions import build_functions
 from .twist import TwistModel
 
 T = TypeVar("T")
 
+MAX_INPUT = 1e150
+"""Largest magnitude of an input of :meth:`Robot.call` (m, rad, s, N): squares of larger
+numbers overflow (a length of ``inf``, a unit vector of zeros), so they are refused."""
+
 
 def _as_batch(name: str, x, width: int) -> tuple[np.ndarray, bool]:
-    a = np.asarray(x, dtype=float)
+    a = real_array(name, x)
     if a.ndim == 1 and a.shape[0] == width:
         return a[None, :], False
     if a.ndim == 2 and a.shape[1] == width:
@@ -136,10 +141,13 @@ class Robot:
     def call(self, name: str, *args, workspace: Workspace | None = None) -> tuple[np.ndarray, ...]:
         """Evaluate ``functions[name]`` on numpy arguments, batched when any is 2-D.
 
-        Single arguments are broadcast over a batch. Returns a tuple of numpy outputs: vectors
-        as ``(k,)`` or ``(N, k)``, matrices as ``(r, c)`` or ``(N, r, c)``. Evaluation goes
-        through CasADi's zero-copy buffer interface (numpy memory in and out), with the calling
-        thread's workspace unless one is given.
+        Single arguments are broadcast over a batch; a batch of 0 gives empty outputs. Inputs
+        must be real, finite and at most :data:`MAX_INPUT` in magnitude, and the outputs
+        finite: a wire of length zero at the pose (its direction undefined) or a result that
+        overflows raises :class:`~wdpss_opt.errors.InputError` (naming the wire). Returns a
+        tuple of numpy outputs: vectors as ``(k,)`` or ``(N, k)``, matrices as ``(r, c)`` or
+        ``(N, r, c)``. Evaluation goes through CasADi's zero-copy buffer interface (numpy
+        memory in and out), with the calling thread's workspace unless one is given.
         """
         widths, in_names, out_shapes = self._spec(name)
         if len(args) != len(widths):
@@ -152,10 +160,19 @@ class Robot:
         if len(sizes) > 1:
             raise InputError(f"{name}: batched inputs have different lengths {sorted(sizes)}")
         for (b, _), i in zip(batches, range(len(batches)), strict=True):
-            if not np.all(np.isfinite(b)):
-                raise InputError(f"{name}: input {in_names[i]} contains NaN or inf")
+            if not (np.abs(b) <= MAX_INPUT).all():
+                if not np.all(np.isfinite(b)):
+                    raise InputError(f"{name}: input {in_names[i]} contains NaN or inf")
+                raise InputError(
+                    f"{name}: input {in_names[i]} has entries above {MAX_INPUT:g} in magnitude "
+                    f"(largest {np.abs(b).max():.3g}): their squares overflow"
+                )
         batched = bool(sizes)
         N = sizes.pop() if batched else 1
+        if N == 0:  # an empty batch: empty outputs (a map over 0 poses does not exist)
+            return tuple(
+                np.empty((0, rows) if cols == 1 else (0, rows, cols)) for rows, cols in out_shapes
+            )
         ws = self.workspace() if workspace is None else workspace
         fn = self.mapped(name, N) if batched else self.functions[name]
         buf, trigger = ws.buffer(fn, (name, N if batched else None))
@@ -171,6 +188,10 @@ class Robot:
         for k, o in enumerate(outs):
             buf.set_res(k, memoryview(o))
         trigger()
+        for o in outs:
+            if not np.isfinite(o).all():
+                x = batches[0][0] if in_names and in_names[0] == "X" else None
+                raise nonfinite_error(self, name, x)
         result = []
         for o, (rows, cols) in zip(outs, out_shapes, strict=True):
             if cols == 1:
