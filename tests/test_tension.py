@@ -554,3 +554,210 @@ def test_distribute_reuses_a_solver_per_options(robot):
     got = np.array([T.distribute(robot, P[k], w[k], t_min=2.0).tensions for k in range(60)])
     assert ref.ok.all()
     assert np.abs(got - ref.tensions).max() <= 1e-8
+
+
+# --------------------------------------------------------------------------- issue 11
+BACKENDS4 = ("osqp", "polygon", "quadprog", "daqp")
+
+
+def _widening_lp(A, b, lo, hi):
+    """Independent LP: the smallest uniform widening s >= ... of the limits that holds b
+    (max s: A t = b, lo + s <= t <= hi - s), straight on A (well conditioned poses only)."""
+    n = A.shape[1]
+    one = np.ones((n, 1))
+    res = linprog(
+        np.r_[np.zeros(n), -1.0],
+        A_ub=np.block([[-np.eye(n), one], [np.eye(n), one]]),
+        b_ub=np.r_[-lo, hi],
+        A_eq=np.hstack([A, np.zeros((6, 1))]),
+        b_eq=b,
+        bounds=[(None, None)] * (n + 1),
+        method="highs",
+    )
+    assert res.status == 0
+    return float(res.x[-1])
+
+
+@pytest.mark.parametrize("t_max", [1e5, 1e8, 1e9, 1e10])
+@pytest.mark.parametrize("solver", BACKENDS4)
+def test_huge_upper_limit_solved_on_every_backend(robot, solver, t_max):
+    """Issue 11: t_max 1e8 / 1e9 gave solver_error, the pose is trivially feasible. Solved in
+    tensions relative to their range; the optimum is the interior closed form (no limit active)
+    to rounding of the tension size, the residual within the scaled tolerance."""
+    X = robot.home.copy()
+    X[4] = np.deg2rad(20.0)
+    A, b = robot.structure_matrix(X), -robot.gravity_wrench(X)
+    lo, hi = robot.tension_min, np.full(8, t_max)
+    ref = 0.5 * (lo + hi)
+    t_cf = _unconstrained(A, b, ref, np.eye(8))
+    r = T.distribute(robot, X, t_max=t_max, solver=solver)
+    assert r.status == "solved", r.message
+    assert np.all(r.tensions >= lo) and np.all(r.tensions <= hi)
+    assert np.abs(r.tensions - t_cf).max() <= 1e-13 * t_max + 1e-8
+    tol = max(T.RESIDUAL_TOL, 1e-13 * t_max)
+    assert r.residual == pytest.approx(np.abs(A @ r.tensions - b).max(), abs=1e-15 * t_max)
+    assert r.residual <= tol
+    assert r.margin == pytest.approx(np.minimum(r.tensions - lo, hi - r.tensions).min())
+    batch = T.distribute_many(robot, np.tile(X, (3, 1)), t_max=t_max, solver=solver)
+    assert batch.ok.all() and np.abs(batch.tensions - t_cf).max() <= 1e-13 * t_max + 1e-8
+
+
+@pytest.mark.parametrize("solver", BACKENDS4)
+@pytest.mark.parametrize("value", [1e11, 1e20, 1e300])
+def test_limits_beyond_double_precision_are_refused(robot, solver, value):
+    """t_max 1e20 was reported 'infeasible' (the rounding of 5e19 N tensions exceeds the
+    wrench): refused, naming the argument, on every backend."""
+    with pytest.raises(InputError, match=r"^t_max: wire 1 has .* above the largest supported"):
+        T.distribute(robot, robot.home, t_max=value, solver=solver)
+    with pytest.raises(InputError, match=r"^t_ref: wire 1 has"):
+        T.distribute(robot, robot.home, t_ref=np.full(8, value), solver=solver)
+
+
+@pytest.mark.parametrize("axis", [3, 4, 5])
+@pytest.mark.parametrize("solver", BACKENDS4)
+def test_near_singular_poses_agree_on_every_backend(robot, solver, axis):
+    """89.9999999 deg of roll, pitch or yaw: quadprog said infeasible (the diagnosis LP saw A's
+    rows of ~1e-9 singular values as noise); every backend finds the same optimum."""
+    X = robot.home.copy()
+    X[axis] = np.deg2rad(89.9999999)
+    ref = T.distribute(robot, X, solver="osqp")
+    r = T.distribute(robot, X, solver=solver)
+    assert ref.status == "solved" and r.status == "solved", r.message
+    # cond(A) ~ 2e9 there: rounding of A (1e-16) moves the optimum by ~1e-6 N
+    assert np.abs(r.tensions - ref.tensions).max() <= 1e-5
+    assert r.margin == pytest.approx(ref.margin, abs=1e-5)
+    assert r.margin > 13.0
+    assert r.residual <= T.RESIDUAL_TOL
+
+
+def test_near_singular_diagnosis_lp_and_certificates(robot):
+    """The diagnosis on its own (what quadprog's failures go through): the largest-margin LP
+    at 89.9999999 deg pitch equals the margin of the optimum's best rival bound... and an
+    infeasible load there prints a certificate that proves what it says (needs > gives)."""
+    import re
+
+    from wdpss_opt.tension.infeasible import _max_margin_lp, diagnose
+
+    X = robot.home.copy()
+    X[4] = np.deg2rad(89.9999999)
+    spec = T.make_spec(robot)
+    A, wg = T.pose_data(robot, X)
+    t, s = _max_margin_lp(spec, A, -wg)
+    assert s > 0 and np.abs(A @ t + wg).max() <= 1e-6
+    st, t2, msg, mg = diagnose(spec, A, -wg, X)
+    assert st == "solved" and mg == pytest.approx(T.distribute(robot, X).margin, abs=1e-6)
+    for w in ([0, 0, 5000.0, 0, 0, 0], [3000.0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 400.0, 0]):
+        for solver in BACKENDS4:
+            r = T.distribute(robot, X, w_ext=np.array(w), solver=solver)
+            assert r.status in ("infeasible", "solver_error"), solver
+            m = re.search(r"needs (\S+) along it, .* give at most (\S+)$", r.message)
+            if m is not None:
+                assert float(m.group(1)) > float(m.group(2)), r.message
+
+
+@pytest.mark.parametrize("solver", BACKENDS4)
+def test_equal_limits(robot, solver):
+    """t_min == t_max: a wire held at a set tension is a valid problem (bvls raised). One wire
+    fixed: solved with that wire exactly at its value, the same on every backend, equal to the
+    optimum with that wire's column moved to the right-hand side; all fixed: infeasible with the
+    margin the independent LP gives."""
+    X = robot.home.copy()
+    X[4] = np.deg2rad(10.0)
+    A, b = robot.structure_matrix(X), -robot.gravity_wrench(X)
+    lo, hi = robot.tension_min.copy(), robot.tension_max.copy()
+    lo[2] = hi[2] = 100.0
+    r = T.distribute(robot, X, t_min=lo, t_max=hi, solver=solver)
+    assert r.status == "solved", r.message
+    assert r.tensions[2] == 100.0
+    free = np.arange(8) != 2
+    ref = 0.5 * (lo + hi)
+    t_f = _unconstrained(A[:, free], b - A[:, 2] * 100.0, ref[free], np.eye(7))
+    assert np.abs(r.tensions[free] - t_f).max() <= 1e-7
+    r2 = T.distribute(robot, X, t_min=50.0, t_max=50.0, solver=solver)
+    assert r2.status == "infeasible"
+    assert r2.margin == pytest.approx(_widening_lp(A, b, np.full(8, 50.0), np.full(8, 50.0)))
+
+
+def _on_base(robot, i):
+    """A pose that puts joint i on its base point (attitude zero)."""
+    g = robot.geometry
+    X = np.zeros(6)
+    X[:3] = g.base[i] - g.attach[i]
+    return X
+
+
+@pytest.mark.parametrize("wire", [0, 3, 5])
+@pytest.mark.parametrize("solver", ["osqp", "polygon", "quadprog"])
+def test_zero_length_wire_names_the_wire(robot, solver, wire):
+    """A joint on its base point: A is 0/0 there. Was a linprog / SVD failure; now an
+    InputError naming the wire, from distribute, distribute_many and TensionSolver.solve."""
+    X = _on_base(robot, wire)
+    name = robot.geometry.wire_names[wire]
+    assert robot.lengths(X)[wire] == 0.0
+    calls = [
+        lambda: T.distribute(robot, X, solver=solver),
+        lambda: T.distribute_many(robot, np.stack([robot.home, X]), solver=solver),
+        lambda: T.TensionSolver(robot, solver).solve(X, np.zeros(6)),
+    ]
+    for call in calls:
+        with pytest.raises(InputError, match=f"wire {name} has length zero") as e:
+            call()
+        assert e.value.wire == name and e.value.wire_index == wire
+    # the solver is still usable after the error
+    assert T.distribute(robot, robot.home, solver=solver).ok
+
+
+BAD_POSES = [
+    ("home", "X: expected real numbers, got text"),
+    (np.array(["0"] * 6), "X: expected real numbers, got text"),
+    (np.zeros(6) + 0j, "X: expected real numbers, got complex numbers"),
+    ([True] * 6, "X: expected real numbers, got booleans"),
+    (np.array([0, 0, 1, 0, None, 0], dtype=object), "X: pose contains NaN or inf"),
+    (np.array([0, 0, 1, 0, "a", 0], dtype=object), "X: expected an array of numbers"),
+    ([[0, 0], [1]], "X: expected an array of numbers"),
+    (None, "X: a pose is needed"),
+    (np.full(6, 1e300), "X: pose has entries above 1e+12"),
+    (np.r_[0, 0, 1, 0, 0, np.nan], "X: pose contains NaN or inf"),
+]
+
+
+@pytest.mark.parametrize(("X", "message"), BAD_POSES)
+@pytest.mark.parametrize("solver", ["osqp", "polygon"])
+def test_bad_pose_arguments(robot, solver, X, message):
+    """Issue 11: distribute(robot, "home") gave numpy's ValueError and complex poses were
+    solved with their imaginary part dropped."""
+    with pytest.raises(InputError) as e:
+        T.distribute(robot, X, solver=solver)
+    assert str(e.value).startswith(message), str(e.value)
+
+
+BAD_WRENCHES = [
+    (np.full(6, 1e300), "w_ext: wrench has entries above 1e+12"),
+    (np.r_[0, 0, 1e13, 0, 0, 0], "w_ext: wrench has entries above 1e+12"),
+    (np.zeros(6) + 1j, "w_ext: expected real numbers, got complex numbers"),
+    ("zero", "w_ext: expected real numbers, got text"),
+]
+
+
+@pytest.mark.parametrize(("w", "message"), BAD_WRENCHES)
+@pytest.mark.parametrize("solver", ["osqp", "polygon", "quadprog"])
+def test_bad_wrench_arguments(robot, solver, w, message):
+    """w_ext of 1e300 raised OSQPException (distribute_many) or gave margin -inf."""
+    for call in (
+        lambda: T.distribute(robot, robot.home, w_ext=w, solver=solver),
+        lambda: T.distribute_many(robot, np.tile(robot.home, (2, 1)), w_ext=w, solver=solver),
+    ):
+        with pytest.raises(InputError) as e:
+            call()
+        assert str(e.value).startswith(message), str(e.value)
+
+
+@pytest.mark.parametrize("solver", ["osqp", "polygon", "quadprog"])
+def test_zero_poses_give_an_empty_batch(robot, solver):
+    """distribute_many with no poses: CasADi's 'Degenerate map' before; now an empty batch."""
+    for w in (None, np.zeros(6), np.zeros((0, 6))):
+        b = T.distribute_many(robot, np.zeros((0, 6)), w_ext=w, solver=solver)
+        assert len(b) == 0 and b.tensions.shape == (0, 8) and b.ok.shape == (0,)
+        assert b.margin.shape == b.residual.shape == (0,) and b.messages == ()
+    with pytest.raises(InputError, match="A: expected a structure matrix of shape"):
+        T.distribute_many(robot, np.zeros((0, 6)), A=np.zeros((1, 6, 8)), solver=solver)

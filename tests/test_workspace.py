@@ -116,3 +116,31 @@ def test_cli_workspace(tmp_path, capsys):
     assert (tmp_path / "ws_wind28.8.png").stat().st_size > 10_000
     assert main(["workspace", str(PAPER), "--grid", "1", "--quiet"]) == 2
     assert "--grid" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- issue 11
+BAD_OPTIONS = [
+    (dict(sweep_points="many"), "sweep_points: expected an integer, got 'many'"),
+    (dict(sweep_points=3.7), "sweep_points: expected an integer, got 3.7"),
+    (dict(sweep_points=2), "sweep_points: must be within [3, 100001], got 2"),
+    (dict(sweep_points=float("nan")), "sweep_points: expected an integer, got nan"),
+    (dict(map_points=10**9), "map_points: must be within [2, 2001], got 1000000000"),
+    (dict(wind_speed=float("nan")), "wind_speed: must be within [0, 10000], got nan"),
+    (dict(wind_speed=1e300), "wind_speed: must be within [0, 10000], got 1e+300"),
+    (dict(wind_speed="fast"), "wind_speed: expected a number, got 'fast'"),
+    (dict(tol_deg=0.0), "tol_deg: must be within [1e-09, 90], got 0.0"),
+    (dict(tol_deg=-1.0), "tol_deg: must be within [1e-09, 90], got -1.0"),
+    (dict(t_max=1e20), "t_max: wire 1 has 1e+20 N, above the largest supported tension"),
+    (dict(t_min="low"), "t_min: expected real numbers, got text"),
+]
+
+
+@pytest.mark.parametrize(("kw", "message"), BAD_OPTIONS)
+def test_analyse_bad_options(robot, kw, message):
+    """Issue 11: tol_deg <= 0 looped for ever, sweep_points 3.7 was truncated silently, text
+    gave numpy's ValueError, wind 1e300 overflowed in linprog."""
+    from wdpss_opt.errors import InputError
+
+    with pytest.raises(InputError) as e:
+        ws.analyse(robot, maps=False, progress=False, **kw)
+    assert str(e.value).startswith(message), str(e.value)

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import InputError
+from .model.arrays import nonfinite_error, real_array
 
 
 @dataclass(frozen=True)
@@ -69,9 +70,9 @@ def _mapped(robot, N: int) -> ca.Function:
 
 def _cov(name: str, value, k: int, N: int) -> np.ndarray:
     """Noise description -> covariance (N, k, k): scalar/(k,) std devs or (k, k) covariance."""
-    a = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(a)):
-        raise InputError(f"{name}: contains NaN or inf")
+    a = real_array(name, value)
+    if not np.all(np.abs(a) <= 1e100):
+        raise InputError(f"{name}: contains NaN, inf or entries above 1e100")
     if a.ndim == 0 or a.shape == (k,):
         if np.any(a < 0):
             raise InputError(f"{name}: standard deviations must be >= 0")
@@ -91,7 +92,7 @@ def _cov(name: str, value, k: int, N: int) -> np.ndarray:
 
 
 def _batch(name: str, v, k: int) -> tuple[np.ndarray, bool]:
-    a = np.asarray(v, dtype=float)
+    a = real_array(name, v)
     if a.ndim == 1 and a.shape[0] == k:
         return a[None], False
     if a.ndim == 2 and a.shape[1] == k:
@@ -120,8 +121,10 @@ def estimate_aero(robot, X, t, Xd=None, Xdd=None, sigma_t=0.0, sigma_X=0.0) -> A
     for name, v in (("X", Xa), ("t", ta), ("Xd", Xda), ("Xdd", Xdda)):
         if v.shape[0] not in (1, N):
             raise InputError(f"{name}: batch size {v.shape[0]} differs from {N}")
-        if not np.all(np.isfinite(v)):
-            raise InputError(f"{name}: contains NaN or inf")
+        if not np.all(np.abs(v) <= 1e150):
+            raise InputError(f"{name}: contains NaN, inf or entries above 1e150")
+    if N == 0:
+        return AeroEstimate(np.empty((0, 6)), np.empty((0, 6, 6)))
     St = _cov("sigma_t", sigma_t, n, N)
     SX = _cov("sigma_X", sigma_X, 6, N)
     f = _mapped(robot, N) if N > 1 else _function(robot)
@@ -132,6 +135,8 @@ def estimate_aero(robot, X, t, Xd=None, Xdd=None, sigma_t=0.0, sigma_X=0.0) -> A
     A = np.asarray(A).T.reshape(N, n, 6).transpose(0, 2, 1)
     cov = A @ St @ np.transpose(A, (0, 2, 1)) + J @ SX @ np.transpose(J, (0, 2, 1))
     cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(cov))):
+        raise nonfinite_error(robot, "the aerodynamic wrench estimate", Xa)
     if not (bx or bt):
         return AeroEstimate(w[0], cov[0])
     return AeroEstimate(w, cov)
@@ -139,8 +144,17 @@ def estimate_aero(robot, X, t, Xd=None, Xdd=None, sigma_t=0.0, sigma_X=0.0) -> A
 
 def pose_jacobian(robot, X, t, Xd=None, Xdd=None) -> np.ndarray:
     """``d w_aero / d X`` (6, 6) at one pose and tension set (CasADi, exact)."""
-    Xa = np.asarray(X, dtype=float)
-    ta = np.asarray(t, dtype=float)
-    z = np.zeros(6)
-    out = _function(robot)(Xa, z if Xd is None else Xd, z if Xdd is None else Xdd, ta)
-    return np.asarray(out[1]).reshape(6, 6, order="F")
+    n = robot.n_wires
+    args = []
+    for name, v, k in (("X", X, 6), ("t", t, n), ("Xd", Xd, 6), ("Xdd", Xdd, 6)):
+        a = np.zeros(6) if v is None else real_array(name, v)
+        if a.shape != (k,):
+            raise InputError(f"{name}: expected shape ({k},), got {a.shape}")
+        if not np.all(np.abs(a) <= 1e150):
+            raise InputError(f"{name}: contains NaN, inf or entries above 1e150")
+        args.append(a)
+    Xa, ta, Xda, Xdda = args
+    out = np.asarray(_function(robot)(Xa, Xda, Xdda, ta)[1]).reshape(6, 6, order="F")
+    if not np.all(np.isfinite(out)):
+        raise nonfinite_error(robot, "d w_aero / d X", Xa)
+    return out

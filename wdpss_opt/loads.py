@@ -25,14 +25,19 @@ import functools
 import numpy as np
 
 from .errors import InputError
+from .model.arrays import real_array
+
+MAX_WIND = 1e4
+"""Largest wind speed (m/s) the aerodynamic wrench accepts (the quasi-steady tables are for
+low-speed tunnels; 1e300 overflowed the dynamic pressure)."""
 
 
 def _state(robot, X, Xd, Xdd):
-    X = np.asarray(X, dtype=float)
+    X = real_array("X", X)
     if X.shape[-1:] != (6,) or X.ndim not in (1, 2):
         raise InputError(f"X: expected a pose (6,) or poses (N, 6), got shape {X.shape}")
-    Xd = np.zeros_like(X) if Xd is None else np.asarray(Xd, dtype=float)
-    Xdd = np.zeros_like(X) if Xdd is None else np.asarray(Xdd, dtype=float)
+    Xd = np.zeros_like(X) if Xd is None else real_array("Xd", Xd)
+    Xdd = np.zeros_like(X) if Xdd is None else real_array("Xdd", Xdd)
     for name, v in (("Xd", Xd), ("Xdd", Xdd)):
         if v.shape != X.shape:
             raise InputError(f"{name}: expected shape {X.shape} like X, got {v.shape}")
@@ -83,14 +88,25 @@ def aero_wrench(X, wind_speed: float | np.ndarray, aero=None) -> np.ndarray:
 
     ``aero``: an :class:`~wdpss_opt.aero.AeroModel` (default: the shipped F-15 model).
     """
-    X = np.asarray(X, dtype=float)
-    V = np.asarray(wind_speed, dtype=float)
-    if not np.all(np.isfinite(V)) or np.any(V < 0):
-        raise InputError(f"wind_speed: must be finite and >= 0 m/s, got {wind_speed!r}")
+    X = real_array("X", X)
+    if X.shape[-1:] != (6,) or X.ndim not in (1, 2):
+        raise InputError(f"X: expected a pose (6,) or poses (N, 6), got shape {X.shape}")
+    if not np.all(np.abs(X) <= 1e150):
+        raise InputError("X: contains NaN, inf or entries above 1e150 in magnitude")
+    V = real_array("wind_speed", wind_speed)
+    if V.ndim > 1 or (V.ndim == 1 and V.shape[0] not in (1, len(X) if X.ndim == 2 else 1)):
+        raise InputError(f"wind_speed: expected a scalar or one per pose, got shape {V.shape}")
+    if not np.all(np.isfinite(V)) or np.any(V < 0) or np.any(V > MAX_WIND):
+        raise InputError(
+            f"wind_speed: must be finite, >= 0 and at most {MAX_WIND:g} m/s, got {wind_speed!r}"
+        )
     if np.all(V == 0):
         return np.zeros(X.shape)
     model = default_aero() if aero is None else aero
-    return model.wrench(X, V)
+    w = np.asarray(model.wrench(X, V), dtype=float)
+    if not np.all(np.isfinite(w)):
+        raise InputError("aero wrench: not finite at these poses and wind speeds")
+    return w
 
 
 def extra_wrench(robot, X, Xd=None, Xdd=None, wind_speed: float = 0.0, aero=None) -> np.ndarray:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import loads
+from .errors import InputError
 from .tension import default_solver, distribute_many, make_spec, pose_data
 
 AXES = {"roll": 3, "pitch": 4, "yaw": 5}
@@ -248,6 +249,32 @@ def _map(ev: _Evaluator, home, axes: tuple[str, str], n: int) -> Map2D:
     )
 
 
+MAX_POINTS = 100_001
+"""Most angles per single-axis sweep (and, 2001, per map axis: 4 million poses)."""
+
+
+def _count(name: str, value, lo: int, hi: int) -> int:
+    """An integer option within [lo, hi] (an integral float is accepted, 3.7 is not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"{name}: expected an integer, got {value!r}")
+    if not (np.isfinite(value) and float(value) == int(value)):
+        raise InputError(f"{name}: expected an integer, got {value!r}")
+    k = int(value)
+    if not lo <= k <= hi:
+        raise InputError(f"{name}: must be within [{lo}, {hi}], got {k}")
+    return k
+
+
+def _number(name: str, value, lo: float, hi: float) -> float:
+    """A real option within [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"{name}: expected a number, got {value!r}")
+    v = float(value)
+    if not lo <= v <= hi:
+        raise InputError(f"{name}: must be within [{lo:g}, {hi:g}], got {value!r}")
+    return v
+
+
 def analyse(
     robot,
     wind_speed: float = 0.0,
@@ -272,10 +299,10 @@ def analyse(
         tol_deg: precision of the range ends (bisection).
         progress: tqdm bar (default: when stderr is a terminal).
     """
-    if int(sweep_points) < 3 or int(map_points) < 2:
-        from .errors import InputError
-
-        raise InputError("sweep_points must be >= 3 and map_points >= 2")
+    sweep_points = _count("sweep_points", sweep_points, 3, MAX_POINTS)
+    map_points = _count("map_points", map_points, 2, 2001)
+    wind_speed = _number("wind_speed", wind_speed, 0.0, loads.MAX_WIND)
+    tol_deg = _number("tol_deg", tol_deg, 1e-9, 90.0)
     if progress is None:
         progress = sys.stderr.isatty()
     spec = make_spec(robot, t_min=t_min, t_max=t_max)

@@ -32,8 +32,10 @@ A :class:`TensionSolver` belongs to the thread that created it and raises
 :class:`~wdpss_opt.errors.SharedStateError` elsewhere.
 
 Every answer is verified (:mod:`.check`) before it is reported: ``"solved"`` means every tension
-lies within its limits exactly, the wrench residual is <= :data:`RESIDUAL_TOL` (1e-8 N, N m)
-and the KKT conditions hold (from the solver's multipliers, or by an exact active-set solve).
+lies within its limits exactly, the wrench residual is <= :data:`RESIDUAL_TOL` (1e-8 N, N m;
+for limits above 1e5 N, 1e-13 of the largest: ``Spec.res_tol``) and the KKT conditions hold
+(from the solver's multipliers, or by an exact active-set solve). The backends solve in tensions
+relative to the limits' range (``Spec.scaled``, a power-of-two unit: 1 N for the paper's limits).
 
 Infeasible poses (:mod:`.infeasible`): the status is ``"infeasible"``; ``tensions`` then meet the
 wrench exactly with the smallest uniform violation of the limits (a linear programme) and

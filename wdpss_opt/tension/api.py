@@ -16,8 +16,17 @@ from collections import OrderedDict
 import numpy as np
 
 from ..errors import InfeasibleError, InputError, SharedStateError, SolverError
+from ..model.arrays import nonfinite_error, real_array
 from .backend import Backend
-from .problem import make_spec, pose, pose_evaluator, structure, wrench
+from .problem import (
+    MAX_WRENCH,
+    NotFiniteStructure,
+    make_spec,
+    pose,
+    pose_evaluator,
+    structure,
+    wrench,
+)
 from .problem import poses as _poses
 from .registry import check_solver, make_backend
 from .result import Status, TensionBatch, TensionResult
@@ -77,7 +86,11 @@ class TensionSolver:
         self.spec = make_spec(
             robot, t_ref=t_ref, W=W, t_min=t_min, t_max=t_max, include_gravity=include_gravity
         )
-        self.backend: Backend = make_backend(solver, self.spec, **options)
+        # the backend solves in tensions of spec.solve_unit N (a power of two near the span /
+        # 256: 1 N for the paper's limits, where nothing is scaled)
+        scaled = self.spec.scaled()
+        self._unit = None if scaled is self.spec else scaled.unit
+        self.backend: Backend = make_backend(solver, scaled, **options)
         self._data = pose_evaluator(robot)
 
     def _check_thread(self) -> None:
@@ -129,7 +142,19 @@ class TensionSolver:
             self._check_thread()
         t0 = time.perf_counter()
         A, b = self._wrench(X, w_ext, A)
-        return self.backend.solve(A, b, X, t0)
+        try:
+            if self._unit is None:
+                return self.backend.solve(A, b, X, t0)
+            u = self._unit
+            r = self.backend.solve(A, b / u, X, t0)
+        except NotFiniteStructure:
+            self.backend.reset()
+            raise nonfinite_error(self.robot, "the structure matrix", X) from None
+        t = r.tensions * u
+        res = float(np.abs(A @ t - b).max())
+        return TensionResult(
+            r.status, t, res, r.margin * u, r.iterations, r.solve_time, r.solver, r.message
+        )
 
     def solve_many(self, P, w_ext=None, A=None, progress: bool = False) -> TensionBatch:
         """Tensions for N poses (see :func:`distribute_many`), on this solver (OSQP's warm
@@ -141,13 +166,44 @@ class TensionSolver:
         N = P.shape[0]
         w = np.zeros(6) if w_ext is None else wrench("w_ext", w_ext, N)
         w = np.broadcast_to(w, (N, 6))
+        if N == 0:  # no poses: an empty batch (a CasADi map over 0 poses does not exist)
+            if A is not None:
+                structure("A", A, spec.n, 0)
+            e = np.empty(0)
+            return TensionBatch(
+                e.astype(str),
+                np.empty((0, spec.n)),
+                e,
+                e.copy(),
+                e.astype(int),
+                e.copy(),
+                self.backend.name,
+                (),
+            )
         if A is None:
             A, wg = self._data.many(P)
         else:
             A = structure("A", A, spec.n, N)
             wg = self._data.many(P)[1] if spec.include_gravity else None
         b = -w if not spec.include_gravity else -(wg + w)
-        return self.backend.solve_many(A, b, P, progress)
+        if not np.abs(b).max() <= MAX_WRENCH:
+            raise InputError(
+                f"w_ext: the wrench the wires must make has entries above {MAX_WRENCH:g} "
+                f"(largest {np.abs(b).max():.3g}, gravity included)"
+            )
+        try:
+            if self._unit is None:
+                return self.backend.solve_many(A, b, P, progress)
+            u = self._unit
+            r = self.backend.solve_many(A, b / u, P, progress)
+        except NotFiniteStructure:
+            self.backend.reset()
+            raise nonfinite_error(self.robot, "the structure matrix", P) from None
+        t = r.tensions * u
+        res = np.max(np.abs(np.einsum("kij,kj->ki", A, t) - b), axis=1)
+        return TensionBatch(
+            r.status, t, res, r.margin * u, r.iterations, r.solve_time, r.solver, r.messages
+        )
 
 
 def _raise_for(res: TensionResult) -> None:
@@ -157,11 +213,11 @@ def _raise_for(res: TensionResult) -> None:
         raise SolverError(f"tension distribution failed ({res.status.value}): {res.message}")
 
 
-def _option_key(a):
+def _option_key(name: str, a):
     """Hashable key of an array option: None, or (shape, bytes) of it as float64."""
     if a is None:
         return None
-    a = np.asarray(a, dtype=float)
+    a = real_array(name, a)
     return a.shape, a.tobytes()
 
 
@@ -181,10 +237,10 @@ def cached_solver(
         key = (
             solver,
             bool(include_gravity),
-            _option_key(W),
-            _option_key(t_ref),
-            _option_key(t_min),
-            _option_key(t_max),
+            _option_key("W", W),
+            _option_key("t_ref", t_ref),
+            _option_key("t_min", t_min),
+            _option_key("t_max", t_max),
         )
     cache = robot.per_thread("tension.solvers", OrderedDict)
     ts = cache.get(key)

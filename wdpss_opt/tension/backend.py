@@ -24,7 +24,7 @@ import numpy as np
 
 from .check import verified
 from .infeasible import diagnose, pose_text
-from .problem import Spec, finite
+from .problem import NotFiniteStructure, Spec, finite
 from .result import Status, TensionBatch, TensionResult
 
 
@@ -106,7 +106,13 @@ class Backend:
         return self._unsolved(A, b, X, a, t0)
 
     def _unsolved(self, A, b, X, a: Attempt, t0: float) -> TensionResult:
-        """Result for a pose the solver did not solve (or whose answer failed the checks)."""
+        """Result for a pose the solver did not solve (or whose answer failed the checks).
+
+        A non-finite A (a wire of zero length at the pose: the pose data are NaN there) raises
+        :class:`~.problem.NotFiniteStructure`; checked here, off the hot path, since such an A
+        never passes the checks of a solved answer (NaN fails every comparison)."""
+        if not finite(A):
+            raise NotFiniteStructure("the structure matrix contains NaN or inf")
         direction = a.direction if a.outcome is Outcome.INFEASIBLE else None
         st, t, msg, mg = diagnose(self.spec, A, b, X, direction)
         label = self.label or self.name

@@ -1,12 +1,12 @@
 """What "solved" means: every answer is verified before it is reported.
 
 Two checks, both ending in tensions exactly within the limits with a wrench residual
-<= :data:`RESIDUAL_TOL`:
+<= ``spec.res_tol`` (:data:`~.result.RESIDUAL_TOL`, 1e-8, for limits up to 1e5 N):
 
 * :func:`certify` (fast, vectorised): a solver's primal-dual pair ``(x, y)`` (OSQP's polished
   answer) is accepted when, after moving the wires with a nonzero bound multiplier onto that
   bound (by at most ``bound_tol``), every tension is within its limits, the residual is
-  <= RESIDUAL_TOL and the KKT stationarity error ``g = W (t - t_ref) + A^T y_eq + y_bound`` is
+  <= res_tol and the KKT stationarity error ``g = W (t - t_ref) + A^T y_eq + y_bound`` is
   at most ``grad_tol`` (see :class:`~wdpss_opt.tension.problem.Spec`). The multiplier signs
   hold by construction, so ``t`` is the exact optimum of the QP whose linear term is shifted by
   ``g`` (and whose wrench is ``A t``): it lies within ``sqrt(n) |g| / lam_min(W) <=
@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import Spec
-from .result import RESIDUAL_TOL
+from .problem import NotFiniteStructure, Spec, finite
 
 
 def margin(spec: Spec, t: np.ndarray) -> float:
@@ -69,7 +68,7 @@ def certify(spec: Spec, K, k_lo, k_hi, x, y):
     # min(p - k_lo, k_hi - p) = (-|W (t - t_ref) + C^T y|, -|A t - b|, distance to the limits)
     m = np.minimum(p - k_lo, k_hi - p).tolist()
     res = -min(m[n : n + 6])
-    if not (res <= RESIDUAL_TOL and -min(m[:n]) <= spec.grad_tol):
+    if not (res <= spec.res_tol and -min(m[:n]) <= spec.grad_tol):
         return None
     return t, res, min(m[n + 6 :])
 
@@ -165,7 +164,7 @@ def _kkt_svd(Wff, Af, h, r):
 def polish_active_set(spec: Spec, A, b, t0, max_rounds: int | None = None):
     """Exact optimum near a solver's tensions ``t0`` by a short active-set iteration.
 
-    Returns verified tensions (within the limits exactly, residual <= RESIDUAL_TOL, KKT
+    Returns verified tensions (within the limits exactly, residual <= res_tol, KKT
     multiplier signs right to a relative 1e-7) or None.
     """
     span = spec.span
@@ -193,7 +192,7 @@ def polish_active_set(spec: Spec, A, b, t0, max_rounds: int | None = None):
             lo[i] = hi[i] = False
             continue
         t = np.minimum(np.maximum(t, spec.t_min), spec.t_max)
-        if np.abs(A @ t - b).max() <= RESIDUAL_TOL:
+        if np.abs(A @ t - b).max() <= spec.res_tol:
             return t
         return None
     return None
@@ -207,6 +206,8 @@ def verified(spec: Spec, A, b, x, y=None, kkt=None):
         out = certify(spec, *(kkt or kkt_system(spec, A, b)), x, y)
         if out is not None:
             return out
+    if not finite(A):  # a wire of zero length at the pose (checked off the hot path)
+        raise NotFiniteStructure("the structure matrix contains NaN or inf")
     t = polish_active_set(spec, A, b, x)
     if t is None:
         return None

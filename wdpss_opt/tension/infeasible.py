@@ -36,8 +36,17 @@ def _bls_direction(spec: Spec, A, b) -> tuple[np.ndarray, np.ndarray]:
     """Residual of the bounded least-squares tensions (a Farkas direction when nonzero), t."""
     from scipy.optimize import lsq_linear
 
-    sol = lsq_linear(A, b, bounds=(spec.t_min, spec.t_max + 1e-300), method="bvls", tol=1e-13)
-    return b - A @ sol.x, sol.x
+    # bvls needs t_min < t_max strictly: wires with t_min == t_max are fixed, the rest solved
+    fixed = spec.t_min >= spec.t_max
+    t = spec.t_min.copy()
+    free = ~fixed
+    if free.any():
+        r0 = b - A[:, fixed] @ spec.t_min[fixed]
+        sol = lsq_linear(
+            A[:, free], r0, bounds=(spec.t_min[free], spec.t_max[free]), method="bvls", tol=1e-13
+        )
+        t[free] = np.minimum(np.maximum(sol.x, spec.t_min[free]), spec.t_max[free])
+    return b - A @ t, t
 
 
 def _max_margin_lp(spec: Spec, A, b):
@@ -53,9 +62,25 @@ def _max_margin_lp(spec: Spec, A, b):
     one = np.ones((n, 1))
     A_ub = np.block([[-np.eye(n), one], [np.eye(n), one]])
     b_ub = np.concatenate([-spec.t_min, spec.t_max])
-    A_eq = np.hstack([A, np.zeros((6, 1))])
+    # A t = b with orthonormal rows: V^T t = S^-1 U^T b over the singular values above 1e-13 of
+    # the largest (near +/-90 deg A has singular values of ~1e-9; as rows of ~1e-9 norm the
+    # LP solver's absolute tolerance ignored them and found "margin -1" where 15-26 N hold).
+    # Directions of smaller singular values are rank loss: b must have no part along them.
+    U, S, Vt = np.linalg.svd(A, full_matrices=False)
+    keep = S > 1e-13 * S[0]
+    c_b = U.T @ b
+    if np.any(np.abs(c_b[~keep]) > 1e-12 * (1.0 + np.abs(b).max())):
+        return None  # b outside the range of A
+    A_eq = np.hstack([Vt[keep], np.zeros((int(keep.sum()), 1))])
+    b_eq = c_b[keep] / S[keep]
     res = linprog(
-        c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b, bounds=[(None, None)] * (n + 1), method="highs"
+        c,
+        A_ub=A_ub,
+        b_ub=b_ub,
+        A_eq=A_eq,
+        b_eq=b_eq,
+        bounds=[(None, None)] * (n + 1),
+        method="highs",
     )
     if res.status != 0:
         return None
@@ -75,16 +100,26 @@ def pose_text(X) -> str:
 
 
 def _message(d, A, b, spec: Spec, X) -> str:
+    """The Farkas direction in words; numbers in N (``spec.unit`` N per tension unit)."""
     d = d / np.linalg.norm(d)
     need, cap = farkas_gap(d, A, b, spec)
+    u = spec.unit
     k = int(np.argmax(np.abs(d)))
     main = _AXES[k].format(s="+" if d[k] > 0 else "-")
     return (
         f"cannot produce {main}: direction force ({d[0]:.2f}, {d[1]:.2f}, {d[2]:.2f}) "
         f"with moment ({d[3]:.2f}, {d[4]:.2f}, {d[5]:.2f}) at {pose_text(X)}: the balance "
-        f"needs {need:.4g} along it, tensions within [{spec.t_min.min():g}, "
-        f"{spec.t_max.max():g}] N give at most {cap:.4g}"
+        f"needs {need * u:.4g} along it, tensions within [{spec.t_min.min() * u:g}, "
+        f"{spec.t_max.max() * u:g}] N give at most {cap * u:.4g}"
     )
+
+
+def _proves(d, A, b, spec: Spec, scale: float) -> bool:
+    """True when ``d`` is a Farkas certificate: ``d . b`` above the most the wires give."""
+    if d is None or not np.all(np.isfinite(d)) or not np.any(d):
+        return False
+    need, cap = farkas_gap(d / np.linalg.norm(d), A, b, spec)
+    return need > cap + 1e-12 * scale
 
 
 def diagnose(spec: Spec, A, b, X, direction=None):
@@ -103,21 +138,18 @@ def diagnose(spec: Spec, A, b, X, direction=None):
             Status.SOLVER_ERROR,
             t,
             (
-                f"feasible tensions exist at {pose_text(X)} (LP margin {lp[1]:.3g} N) but could "
-                "not be refined to the exact optimum"
+                f"feasible tensions exist at {pose_text(X)} (LP margin "
+                f"{lp[1] * spec.unit:.3g} N) but could not be refined to the exact optimum"
             ),
             margin(spec, t),
         )
     scale = 1.0 + np.abs(b).max()
     d = None
-    if direction is not None and np.all(np.isfinite(direction)) and np.any(direction):
-        dd = direction / np.linalg.norm(direction)
-        need, cap = farkas_gap(dd, A, b, spec)
-        if need > cap + 1e-12 * scale:
-            d = dd
+    if _proves(direction, A, b, spec, scale):
+        d = direction / np.linalg.norm(direction)
     r, t_bls = _bls_direction(spec, A, b)
-    if d is None and np.linalg.norm(r) > 1e-12 * scale:
-        d = r
+    if d is None and np.linalg.norm(r) > 1e-12 * scale and _proves(r, A, b, spec, scale):
+        d = r  # only a direction that proves it is printed (never "needs 2e-6, gives 1e-4")
     if lp is None:
         t, mg = t_bls, -np.inf
     else:
@@ -125,6 +157,6 @@ def diagnose(spec: Spec, A, b, X, direction=None):
     msg = (
         _message(d, A, b, spec, X)
         if d is not None
-        else (f"no tensions within the limits at {pose_text(X)} (LP margin {mg:.3g} N)")
+        else (f"no tensions within the limits at {pose_text(X)} (LP margin {mg * spec.unit:.3g} N)")
     )
     return Status.INFEASIBLE, t, msg, float(mg)

@@ -17,8 +17,8 @@ from ..errors import InputError
 from .backend import Backend
 from .check import margin, polish_active_set
 from .infeasible import diagnose, pose_text
-from .problem import Spec
-from .result import RESIDUAL_TOL, Status, TensionBatch, TensionResult
+from .problem import NotFiniteStructure, Spec, finite
+from .result import Status, TensionBatch, TensionResult
 
 
 def _cholesky_rows(A: np.ndarray, b: np.ndarray, tref: np.ndarray):
@@ -75,6 +75,8 @@ def _null_spaces(A: np.ndarray, b: np.ndarray, tref: np.ndarray):
     full = np.ones(A.shape[0], dtype=bool)
     if not ok.all():
         idx = np.nonzero(~ok)[0]
+        if not finite(A[idx]):  # a wire of zero length at a pose (NaN pose data)
+            raise NotFiniteStructure("the structure matrix contains NaN or inf")
         U, S, Vt = np.linalg.svd(A[idx])
         full[idx] = S[:, -1] > 1e-10 * S[:, 0]
         v1[:, idx], v2[:, idx] = Vt[:, 6, :].T, Vt[:, 7, :].T
@@ -230,7 +232,7 @@ def solve_batch(spec: Spec, A: np.ndarray, b: np.ndarray, poses):
     """Polygon solver over N poses: statuses (N,) str, tensions, margins, messages (N lists).
 
     Every optimum is re-checked: tensions within the limits (after a clip of at most 1e-7 N)
-    and residual <= RESIDUAL_TOL; near-degenerate polygons are refined on the active set, and
+    and residual <= res_tol; near-degenerate polygons are refined on the active set, and
     the rest diagnosed (infeasible, or rank loss with the rank in the message).
     """
     N = A.shape[0]
@@ -240,7 +242,7 @@ def solve_batch(spec: Spec, A: np.ndarray, b: np.ndarray, poses):
     tensions = np.minimum(np.maximum(t, spec.t_min), spec.t_max)
     clip_err = np.max(np.abs(t - tensions), axis=1)
     resid = np.max(np.abs((A @ tensions[:, :, None])[:, :, 0] - b), axis=1)
-    good = found & (clip_err <= 1e-7) & (resid <= RESIDUAL_TOL)
+    good = found & (clip_err <= 1e-7) & (resid <= spec.res_tol)
     status = np.full(N, Status.SOLVED.value, dtype=object)
     mg = np.min(np.minimum(tensions - spec.t_min, spec.t_max - tensions), axis=1)
     messages = [""] * N

@@ -16,6 +16,33 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError, SharedStateError
+from ..model.arrays import real_array
+from .result import RESIDUAL_REL, RESIDUAL_TOL
+
+MAX_TENSION = 1e10
+"""Largest tension limit or reference (N) a distribution accepts. Double precision resolves a
+tension of size T only to about 1e-16 T, so the wrench residual of tensions that large is at
+best ~1e-15 n T: at 1e20 N (a user's "no upper limit") the rounding of the tensions is larger
+than the wrench they must balance, and no honest "solved" exists. Up to 1e10 N the accepted
+residual is at most 1e-13 of the largest limit (1e-3 N, see :attr:`Spec.res_tol`)."""
+
+MAX_WRENCH = 1e12
+"""Largest magnitude (N, N m) of the wrench the wires must make; above it no set of tensions
+within :data:`MAX_TENSION` could produce it (the rig's moment arms are metres)."""
+
+MAX_POSE = 1e12
+"""Largest magnitude of a pose entry (m, rad) the tension functions accept."""
+
+UNIT_SPAN = 256.0
+"""The QP is solved in a tension unit (a power of two, :attr:`Spec.solve_unit`) near
+``max(span) / UNIT_SPAN`` N: the range of the limits then spans 181 to 362 units whatever the
+limits are (1 N for the paper's 1..200 N: no scaling there)."""
+
+
+class NotFiniteStructure(InputError):
+    """Raised by a backend that finds a non-finite structure matrix from the pose data (a wire
+    of zero length at the pose); the entry points turn it into an
+    :class:`~wdpss_opt.errors.InputError` naming the wire."""
 
 
 @dataclass(frozen=True)
@@ -28,7 +55,11 @@ class Spec:
     is how far a tension may be moved onto a limit it is found active at, ``grad_tol =
     1e-8 max(span) lam_min / sqrt(n)`` the largest KKT stationarity error accepted by
     :func:`~wdpss_opt.tension.check.certify` (it bounds the distance to the optimum by
-    ``1e-8 max(span)`` N).
+    ``1e-8 max(span)`` N). ``res_tol`` is the largest wrench residual of an answer reported
+    solved: :data:`RESIDUAL_TOL` (1e-8), or ``RESIDUAL_REL`` (1e-13) of the largest limit
+    when that is larger (limits above 1e5 N: their rounding alone exceeds 1e-8). ``unit`` is
+    the size in N of one tension unit of this Spec's numbers (1 for :func:`make_spec`'s;
+    :meth:`scaled` gives the problem in ``solve_unit``, the unit the backends solve in).
     """
 
     n: int
@@ -45,6 +76,38 @@ class Spec:
     grad_scale: float
     bound_tol: float
     grad_tol: float
+    res_tol: float = RESIDUAL_TOL
+    unit: float = 1.0
+    solve_unit: float = 1.0
+
+    def scaled(self) -> Spec:
+        """This problem in tensions of :attr:`solve_unit` N (``unit = solve_unit``): every
+        limit, reference and tolerance divided by it, W unchanged (the objective scales by a
+        constant). A power of two, so the division is exact. ``self`` when already in it."""
+        u = self.solve_unit / self.unit
+        if u == 1.0:
+            return self
+        lo, hi, ref = self.t_min / u, self.t_max / u, self.t_ref / u
+        span = self.span / u
+        return Spec(
+            self.n,
+            lo,
+            hi,
+            ref,
+            self.W,
+            self.W_diag,
+            self.include_gravity,
+            self.w,
+            -self.W @ ref,
+            self.lam_min,
+            span,
+            1.0 + float(np.abs(self.W).max() * np.abs(hi).max()),
+            self.bound_tol / u,
+            self.grad_tol / u,
+            self.res_tol / u,
+            self.solve_unit,
+            self.solve_unit,
+        )
 
 
 _sum = np.add.reduce
@@ -59,30 +122,37 @@ def finite(a: np.ndarray) -> bool:
 
 
 def _vec(name: str, value, n: int) -> np.ndarray:
-    a = np.asarray(value, dtype=float)
+    a = real_array(name, value)
     if a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape != (n,):
         raise InputError(f"{name}: expected a scalar or shape ({n},), got shape {a.shape}")
     if not finite(a):
         raise InputError(f"{name}: contains NaN or inf")
+    if np.abs(a).max() > MAX_TENSION:
+        i = int(np.argmax(np.abs(a)))
+        raise InputError(
+            f"{name}: wire {i + 1} has {a[i]:g} N, above the largest supported tension "
+            f"{MAX_TENSION:g} N (double precision cannot balance a wrench with tensions that "
+            "large: their rounding exceeds it)"
+        )
     return a.copy()  # the Spec owns its arrays (a caller may change theirs later)
 
 
 def _weights(W, n: int) -> tuple[np.ndarray, bool]:
     if W is None:
         return np.eye(n), True
-    a = np.asarray(W, dtype=float)
+    a = real_array("W", W)
     if a.ndim == 0:
         a = np.full(n, float(a))
     if a.shape == (n,):
-        if not finite(a) or np.any(a <= 0):
+        if not finite(a) or np.any(a <= 0) or a.max() > 1e100 * a.min():
             raise InputError(f"W: diagonal weights must be finite and positive, got {a.tolist()}")
         return np.diag(a), True
     if a.shape != (n, n):
         raise InputError(f"W: expected shape ({n},) or ({n}, {n}), got {a.shape}")
-    if not finite(a):
-        raise InputError("W: contains NaN or inf")
+    if not finite(a) or np.abs(a).max() > 1e100:
+        raise InputError("W: contains NaN, inf or entries above 1e100")
     if not np.allclose(a, a.T, rtol=0, atol=1e-12 * max(1.0, np.abs(a).max())):
         raise InputError("W: must be symmetric")
     lam = np.linalg.eigvalsh(a)
@@ -109,8 +179,13 @@ def make_spec(
     Wm, diag = _weights(W, n)
     w = np.diagonal(Wm).copy()
     lam_min = float(w.min()) if diag else float(np.linalg.eigvalsh(Wm).min())
+    if lam_min <= 1e-12 * float(np.abs(Wm).max()):
+        raise InputError(f"W: too ill-conditioned (smallest eigenvalue {lam_min:.3g})")
     span = np.maximum(hi - lo, 1.0)
     grad_scale = 1.0 + float(np.abs(Wm).max() * np.abs(hi).max())
+    tmag = max(float(hi.max()), float(np.abs(ref).max()))
+    res_tol = max(RESIDUAL_TOL, RESIDUAL_REL * tmag)
+    solve_unit = 2.0 ** round(float(np.log2(float(span.max()) / UNIT_SPAN)))
     return Spec(
         n,
         lo,
@@ -126,53 +201,75 @@ def make_spec(
         grad_scale,
         1e-9 * float(span.max()),
         1e-8 * float(span.max()) * lam_min / np.sqrt(n),
+        res_tol,
+        1.0,
+        solve_unit,
     )
 
 
 # --------------------------------------------------------------------------- input checks
+def _too_big(name: str, a: np.ndarray, limit: float, what: str) -> InputError:
+    if not np.all(np.isfinite(a)):
+        return InputError(f"{name}: {what} contains NaN or inf")
+    return InputError(
+        f"{name}: {what} has entries above {limit:g} in magnitude (largest {np.abs(a).max():.3g})"
+    )
+
+
 def poses(name: str, X) -> np.ndarray:
-    """Poses as an (N, 6) array (one pose (6,) gives N = 1), finite."""
-    a = np.asarray(X, dtype=float)
+    """Poses as an (N, 6) array (one pose (6,) gives N = 1; N may be 0), finite, entries at
+    most :data:`MAX_POSE` in magnitude."""
+    a = real_array(name, X)
     if a.ndim == 1:
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] != 6:
         raise InputError(
-            f"{name}: expected a pose of shape (6,) or poses (N, 6), got {np.shape(X)}"
+            f"{name}: expected a pose of shape (6,) or poses (N, 6), got {np.shape(a)}"
         )
-    if not finite(a):
-        raise InputError(f"{name}: pose contains NaN or inf")
+    if a.size and not np.abs(a).max() <= MAX_POSE:
+        raise _too_big(name, a, MAX_POSE, "pose")
     return a
 
 
 def pose(name: str, X) -> np.ndarray:
-    """One pose (6,), finite."""
-    a = np.asarray(X, dtype=float)
+    """One pose (6,), finite, entries at most :data:`MAX_POSE` in magnitude (one dot product:
+    NaN, inf and huge entries all fail ``X . X <= MAX_POSE^2``)."""
+    a = real_array(name, X)
     if a.shape != (6,):
-        raise InputError(f"{name}: expected a pose of shape (6,), got {np.shape(X)}")
-    if not finite(a):
-        raise InputError(f"{name}: pose contains NaN or inf")
+        raise InputError(f"{name}: expected a pose of shape (6,), got {np.shape(a)}")
+    if not _dot(a, a) <= _POSE2:
+        raise _too_big(name, a, MAX_POSE, "pose")
     return a
 
 
+_dot = np.dot
+_POSE2 = MAX_POSE * MAX_POSE
+_WRENCH2 = MAX_WRENCH * MAX_WRENCH
+
+
 def wrench(name: str, w, N: int | None) -> np.ndarray:
-    """A wrench (6,) (or (N, 6) when N is given), finite."""
-    a = np.asarray(w, dtype=float)
+    """A wrench (6,) (or (N, 6) when N is given), finite, at most :data:`MAX_WRENCH`."""
+    a = real_array(name, w)
     if not (a.shape == (6,) or (N is not None and a.shape == (N, 6))):
         want = "(6,)" if N is None else f"(6,) or ({N}, 6)"
         raise InputError(f"{name}: expected shape {want}, got {a.shape}")
-    if not finite(a):
-        raise InputError(f"{name}: wrench contains NaN or inf")
+    if a.ndim == 1:
+        if not _dot(a, a) <= _WRENCH2:
+            raise _too_big(name, a, MAX_WRENCH, "wrench")
+    elif a.size and not np.abs(a).max() <= MAX_WRENCH:
+        raise _too_big(name, a, MAX_WRENCH, "wrench")
     return a
 
 
 def structure(name: str, A, n: int, N: int | None = None) -> np.ndarray:
-    """A structure matrix (6, n) (or (N, 6, n) when N is given), finite."""
-    a = np.asarray(A, dtype=float)
+    """A structure matrix (6, n) (or (N, 6, n) when N is given), finite, entries at most 1e6
+    (columns are unit forces and moment arms in metres)."""
+    a = real_array(name, A)
     want = (6, n) if N is None else (N, 6, n)
     if a.shape != want:
         raise InputError(f"{name}: expected a structure matrix of shape {want}, got {a.shape}")
-    if not finite(a):
-        raise InputError(f"{name}: structure matrix contains NaN or inf")
+    if a.size and not np.abs(a).max() <= 1e6:
+        raise _too_big(name, a, 1e6, "structure matrix")
     return a
 
 

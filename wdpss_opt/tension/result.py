@@ -9,7 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 RESIDUAL_TOL = 1e-8
-"""Largest wrench residual (N, N m) of a tension set reported as solved."""
+"""Largest wrench residual (N, N m) of a tension set reported as solved (for limits up to
+1e5 N; above, :data:`RESIDUAL_REL` of the largest limit: see ``Spec.res_tol``)."""
+
+RESIDUAL_REL = 1e-13
+"""Largest wrench residual of a solved tension set relative to the largest tension limit
+(N, N m per N), where that exceeds :data:`RESIDUAL_TOL`: tensions of size T carry rounding of
+~1e-16 T each, so the residual of an exact answer is ~1e-15 T (measured: 4e-16 T to 3e-15 T)."""
 
 
 class Status(enum.StrEnum):
