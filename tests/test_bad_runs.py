@@ -413,6 +413,7 @@ def test_property_cli_arguments(cmd, opt, value, path, tmp_path_factory, capsys,
 
     monkeypatch.setattr(wdpss_opt.studies, "run", short_run)
     d = tmp_path_factory.mktemp("cli")
+    monkeypatch.chdir(d)  # a relative or empty output path lands here, never in the source tree
     (d / "file.txt").write_text("x")
     path = path.format(d=d, f=d / "file.txt")
     argv = {

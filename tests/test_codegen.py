@@ -561,3 +561,25 @@ def test_cli_codegen(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "bad.toml" in err
     assert isinstance(CodegenError("x"), WdpssError)
+
+
+def test_codegen_never_overwrites_files_it_did_not_write(tmp_path):
+    """A project folder (its own README.md and Makefile) is refused, untouched; an empty -o is
+    refused; a previous output folder is regenerated in place, byte for byte the same."""
+    from wdpss_opt.cli import main
+
+    proj = tmp_path / "project"
+    proj.mkdir()
+    (proj / "README.md").write_text("# my project\n")
+    (proj / "Makefile").write_text("all:\n")
+    with pytest.raises(CodegenError, match="would overwrite Makefile .and 1 more.*did not write"):
+        generate(Robot.from_file(PAPER), proj, pd=False)
+    assert (proj / "README.md").read_text() == "# my project\n"
+    assert sorted(p.name for p in proj.iterdir()) == ["Makefile", "README.md"]
+    assert main(["codegen", str(PAPER), "-o", "", "--quiet"]) == 2
+    out = tmp_path / "c"
+    first = generate(Robot.from_file(PAPER), out, pd=False)
+    before = {f: (out / f).read_bytes() for f in first.files}
+    again = generate(Robot.from_file(PAPER), out, pd=False)
+    assert again.files == first.files
+    assert {f: (out / f).read_bytes() for f in again.files} == before

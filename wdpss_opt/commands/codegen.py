@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..codegen import build, generate, pd_function
-from ..codegen.common import as_robot
+from ..codegen.common import CodegenError, as_robot
 from ..codegen.pd import DEFAULT_KP, DEFAULT_KV
 
 
@@ -51,6 +51,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not str(args.output).strip():
+        raise CodegenError("-o/--output: an empty folder name (give a folder, e.g. build/wdpss8)")
     robot = as_robot(args.problem)
     pd = False if args.no_pd else pd_function(robot, args.kp, args.kv)
     result = generate(
