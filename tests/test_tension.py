@@ -761,3 +761,24 @@ def test_zero_poses_give_an_empty_batch(robot, solver):
         assert b.margin.shape == b.residual.shape == (0,) and b.messages == ()
     with pytest.raises(InputError, match="A: expected a structure matrix of shape"):
         T.distribute_many(robot, np.zeros((0, 6)), A=np.zeros((1, 6, 8)), solver=solver)
+
+
+@pytest.mark.parametrize(
+    "settings, field, why",
+    [
+        ({"bogus": 1}, "bogus", "Unrecognized settings"),
+        ({"eps_abs": -1.0}, "eps_abs", "invalid value"),
+        ({"max_iter": "x"}, "max_iter", "incompatible function arguments"),
+    ],
+)
+def test_osqp_settings_osqp_rejects_are_named(robot, settings, field, why):
+    """Issue 11: OSQP settings OSQP rejects raised OSQPException / TypeError at the first solve;
+    now a SolverError at construction naming the setting. Valid overrides still solve, to the
+    polygon's answer."""
+    from wdpss_opt.errors import SolverError
+
+    with pytest.raises(SolverError, match=rf"osqp_settings\.{field} = .*OSQP rejects it.*{why}"):
+        T.TensionSolver(robot, osqp_settings=settings)
+    ok = T.TensionSolver(robot, osqp_settings={"eps_abs": 1e-7}).solve(robot.home)
+    exact = T.TensionSolver(robot, solver="polygon").solve(robot.home)
+    assert ok.ok and np.abs(ok.tensions - exact.tensions).max() < 1e-6

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import SolverError
 from .backend import Attempt, Backend, Outcome
 from .check import kkt_system
 from .problem import Spec
@@ -67,6 +68,8 @@ class OsqpBackend(Backend):
         n = spec.n
         self.settings = dict(DEFAULT_SETTINGS, **(settings or {}))
         self.settings["warm_starting"] = bool(warm_start)
+        for key in settings or {}:  # fail now, naming the setting, not at the first solve
+            check_setting(key, self.settings[key])
         # Column j of [A; I]: rows 0..5 (A[:, j], zeros kept) then row 6 + j.
         indptr = np.arange(0, 7 * n + 1, 7)
         indices = np.concatenate([np.r_[0:6, 6 + j] for j in range(n)])
@@ -162,3 +165,22 @@ class OsqpBackend(Backend):
             return Attempt(Outcome.MAX_ITER, np.asarray(sol.x, dtype=float), None, iters)
         self.reset()
         return Attempt(Outcome.ERROR, iterations=iters)
+
+
+def check_setting(key: str, value) -> None:
+    """Raise :class:`~wdpss_opt.errors.SolverError` naming ``osqp_settings.<key>`` when OSQP
+    rejects the setting (unknown name, wrong type, invalid value), probed on a 1-variable QP."""
+    import osqp
+    import scipy.sparse as sp
+
+    try:
+        probe = osqp.OSQP()
+        probe.setup(
+            sp.csc_matrix([[1.0]]), np.zeros(1), sp.csc_matrix([[1.0]]), -np.ones(1), np.ones(1),
+            verbose=False, **{key: value},
+        )  # fmt: skip
+    except Exception as exc:  # noqa: BLE001 - OSQP raises OSQPException, TypeError, ValueError
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if text.isdigit():  # OSQP's settings-validation error code
+            text = "invalid value"
+        raise SolverError(f"osqp_settings.{key} = {value!r}: OSQP rejects it ({text})") from None
