@@ -127,21 +127,20 @@ def _no_solve(*a, **k):
     raise _SolveStarted("solve started")
 
 
+#: a 5 ms tracking run of computed torque on the paper sweep, quiet
+_TRACK_SHORT = ["track", str(TRACK), "--controller", "ctc", "--duration", "0.005", "--quiet"]
+
 #: case -> (argv with {d} = a tmp folder, {f} = a file there, exit code, error text or
 #: created file)
 PATH_CASES = {
     "track --out missing folder": (
-        ["track", str(TRACK), "--controller", "ctc", "--duration", "0.005", "--quiet",
-         "--out", "{d}/missing/dir/run.npz"], 0, "{d}/missing/dir/run.npz"),
+        [*_TRACK_SHORT, "--out", "{d}/missing/dir/run.npz"], 0, "{d}/missing/dir/run.npz"),
     "track --out under a file": (
-        ["track", str(TRACK), "--controller", "ctc", "--duration", "0.005", "--quiet",
-         "--out", "{f}/run.npz"], 2, "--out: cannot create the folder"),
+        [*_TRACK_SHORT, "--out", "{f}/run.npz"], 2, "--out: cannot create the folder"),
     "track --plot under a file": (
-        ["track", str(TRACK), "--controller", "ctc", "--duration", "0.005", "--quiet",
-         "--plot", "{f}/x/run.png"], 2, "--plot: cannot create the folder"),
+        [*_TRACK_SHORT, "--plot", "{f}/x/run.png"], 2, "--plot: cannot create the folder"),
     "track --plot unknown format": (
-        ["track", str(TRACK), "--controller", "ctc", "--duration", "0.005", "--quiet",
-         "--plot", "{d}/run.xyz"], 2, "unknown image format '.xyz'"),
+        [*_TRACK_SHORT, "--plot", "{d}/run.xyz"], 2, "unknown image format '.xyz'"),
     "plan --out missing folder": (
         ["plan", str(SWEEP), "--quiet", "--no-plot", "--out", "{d}/missing/dir/p.npz"],
         2, "solve started"),

@@ -142,19 +142,26 @@ class TensionSolver:
             self._check_thread()
         t0 = time.perf_counter()
         A, b = self._wrench(X, w_ext, A)
-        try:
-            if self._unit is None:
-                return self.backend.solve(A, b, X, t0)
-            u = self._unit
-            r = self.backend.solve(A, b / u, X, t0)
-        except NotFiniteStructure:
-            self.backend.reset()
-            raise nonfinite_error(self.robot, "the structure matrix", X) from None
-        t = r.tensions * u
+        r, t = self._scaled(self.backend.solve, A, b, X, t0)
+        if t is None:
+            return r
         res = float(np.abs(A @ t - b).max())
+        u = self._unit
         return TensionResult(
             r.status, t, res, r.margin * u, r.iterations, r.solve_time, r.solver, r.message
         )
+
+    def _scaled(self, solve, A, b, where, *args):
+        """``solve(A, b / unit, where, *args)`` in the solver's tension unit; returns (result,
+        tensions in N), or (result, None) when no scaling applies (the result is final)."""
+        try:
+            if self._unit is None:
+                return solve(A, b, where, *args), None
+            r = solve(A, b / self._unit, where, *args)
+        except NotFiniteStructure:
+            self.backend.reset()
+            raise nonfinite_error(self.robot, "the structure matrix", where) from None
+        return r, r.tensions * self._unit
 
     def solve_many(self, P, w_ext=None, A=None, progress: bool = False) -> TensionBatch:
         """Tensions for N poses (see :func:`distribute_many`), on this solver (OSQP's warm
@@ -191,15 +198,10 @@ class TensionSolver:
                 f"w_ext: the wrench the wires must make has entries above {MAX_WRENCH:g} "
                 f"(largest {np.abs(b).max():.3g}, gravity included)"
             )
-        try:
-            if self._unit is None:
-                return self.backend.solve_many(A, b, P, progress)
-            u = self._unit
-            r = self.backend.solve_many(A, b / u, P, progress)
-        except NotFiniteStructure:
-            self.backend.reset()
-            raise nonfinite_error(self.robot, "the structure matrix", P) from None
-        t = r.tensions * u
+        r, t = self._scaled(self.backend.solve_many, A, b, P, progress)
+        if t is None:
+            return r
+        u = self._unit
         res = np.max(np.abs(np.einsum("kij,kj->ki", A, t) - b), axis=1)
         return TensionBatch(
             r.status, t, res, r.margin * u, r.iterations, r.solve_time, r.solver, r.messages
