@@ -229,7 +229,10 @@ class PaperPD(Controller):
         self.margin = float(check_option("margin", margin, lo=0.0, scalar=True))
 
     def _setup(self) -> None:
-        fn = paper_pd_function(self.model, self.Kp, self.Kv, with_load=True)
+        key = ("paper_pd_step", self.Kp.tobytes(), self.Kv.tobytes())  # gains are constants
+        fn = self.model.derived(
+            key, lambda: paper_pd_function(self.model, self.Kp, self.Kv, with_load=True)
+        )
         self._fn = FastFunction(fn)
         n = self.model.n_wires
         self._n = n
