@@ -18,6 +18,16 @@ import numpy as np
 from .errors import GeometryError, InputError
 from .fields import Fields, frozen, read_toml
 from .rotations import rot_zyx_np
+from .shapes import (
+    Interference,
+    Shape,
+    Tunnel,
+    check_interference_data,
+    read_cable_diameter,
+    read_interference,
+    read_shapes,
+    read_tunnel,
+)
 
 #: Largest coordinate magnitude accepted (m): joints, centre of mass, home position. A wind-tunnel
 #: rig measures metres; 1e6 m keeps every square, product and sum the model forms (lengths, moment
@@ -35,6 +45,18 @@ _TOP_KEYS = {
     "wires",
     "description",
     "allow_repeated_wires",
+    "shape",
+    "cable",
+    "interference",
+    "tunnel",
+}
+_OPTIONAL_TOP_KEYS = {
+    "description",
+    "allow_repeated_wires",
+    "shape",
+    "cable",
+    "interference",
+    "tunnel",
 }
 _PLATFORM_KEYS = {"mass", "inertia", "com"}
 _ACTUATOR_KEYS = {"inertia", "damping", "tension_min", "tension_max"}
@@ -59,6 +81,10 @@ class Geometry:
         tension_min, tension_max: (n,) tension limits, N.
         home: (6,) home pose (x, y, z, roll, pitch, yaw), m and rad.
         source: the file it came from ("<memory>" if built in code).
+        shapes: the model's shape (capsules, boxes, meshes; body frame), for interference.
+        cable_diameter: (n,) wire diameters, m (0: a line).
+        interference: joint exclusion and minimum clearance (m).
+        tunnel: the test section (fixed frame), or None.
     """
 
     name: str
@@ -76,8 +102,15 @@ class Geometry:
     source: str = "<memory>"
     wire_names: tuple[str, ...] = ()
     allow_repeated_wires: bool = False
+    shapes: tuple[Shape, ...] = ()
+    cable_diameter: np.ndarray | None = None
+    interference: Interference = Interference()
+    tunnel: Tunnel | None = None
 
     def __post_init__(self) -> None:
+        if self.cable_diameter is None:
+            object.__setattr__(self, "cable_diameter", np.zeros(np.shape(self.base)[0]))
+        object.__setattr__(self, "shapes", tuple(self.shapes))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
@@ -108,6 +141,7 @@ class Geometry:
             tension_min=self.tension_min[keep],
             tension_max=self.tension_max[keep],
             wire_names=tuple(self.wire_names[i] for i in keep),
+            cable_diameter=self.cable_diameter[keep],
         )
 
     def with_reference(self, new_ref_body: np.ndarray) -> Geometry:
@@ -120,14 +154,19 @@ class Geometry:
         home = self.home.copy()
         home[:3] = home[:3] + rot_zyx_np(home[3:]) @ d
         return dataclasses.replace(
-            self, attach=self.attach - d, com=self.com - d, home=home, source=self.source
+            self,
+            attach=self.attach - d,
+            com=self.com - d,
+            home=home,
+            source=self.source,
+            shapes=tuple(s.shifted(d) for s in self.shapes),
         )
 
 
 def from_dict(data: dict[str, Any], source: str = "<memory>") -> Geometry:
     """Build a validated :class:`Geometry` from the parsed TOML structure."""
     f = Fields(source, GeometryError)
-    f.keys("", data, _TOP_KEYS, _TOP_KEYS - {"description", "allow_repeated_wires"})
+    f.keys("", data, _TOP_KEYS, _TOP_KEYS - _OPTIONAL_TOP_KEYS)
     f.string("name", data["name"])
     plat, act, home = data["platform"], data["actuators"], data["home"]
     f.keys("platform", plat, _PLATFORM_KEYS, {"mass", "inertia"})
@@ -170,7 +209,16 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Geometry:
             for i, w in enumerate(wires)
         ),
         allow_repeated_wires=f.flag("allow_repeated_wires", data.get("allow_repeated_wires")),
+        shapes=read_shapes(f, data.get("shape", []), _folder(source)),
+        cable_diameter=read_cable_diameter(f, data.get("cable"), n),
+        interference=read_interference(f, data.get("interference")),
+        tunnel=read_tunnel(f, data.get("tunnel")),
     )
+
+
+def _folder(source: str) -> Path:
+    """Folder that relative paths in a file are read from (the current one for "<memory>")."""
+    return Path(source).parent if source and not source.startswith("<") else Path.cwd()
 
 
 def _validate(g: Geometry) -> None:
@@ -225,6 +273,7 @@ def _validate(g: Geometry) -> None:
                     f"repeats wire {j + 1} (same base and attach); "
                     "set allow_repeated_wires = true to study such a rig anyway",
                 )
+    check_interference_data(f, g.shapes, g.cable_diameter, g.interference, g.tunnel, n)
     if not (g.mass > 0 and math.isfinite(g.mass)):
         f.fail("platform.mass", f"must be positive, got {g.mass}")
     inertia = g.inertia

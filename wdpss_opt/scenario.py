@@ -95,6 +95,7 @@ _LIMITS = {
     "attitude_min_deg",
     "attitude_max_deg",
     "tension_margin",
+    "clearance_min",
 }
 _SOLVER = {"name", "max_iter", "tol", "verbose", "options"}
 
@@ -290,6 +291,7 @@ class Limits:
     attitude_min: np.ndarray
     attitude_max: np.ndarray
     tension_margin: float = 0.0
+    clearance_min: float | None = None  # m; None: interference not constrained
 
 
 @dataclasses.dataclass(frozen=True)
@@ -638,6 +640,11 @@ def _limits(src, lim, robot: Robot) -> Limits:
         attitude_min=np.radians(att_lo),
         attitude_max=np.radians(att_hi),
         tension_margin=margin,
+        clearance_min=(
+            None
+            if "clearance_min" not in lim
+            else _num(src, "limits.clearance_min", lim["clearance_min"], lo=0.0, hi=1.0)
+        ),
     )
 
 

@@ -11,6 +11,9 @@ two angles zero) and 2-D maps (pitch x yaw, pitch x roll), each pose with its st
 distance of the nearest tension to its limits, negative outside, see
 :class:`~wdpss_opt.tension.TensionResult`) and the condition number of A; the end of each
 single-axis range is located by bisection between the grid points and its cause named.
+With ``clearance`` (m) a pose must also keep every wire-wire, wire-shape and shape-wall
+clearance (:meth:`Robot.clearances <wdpss_opt.model.Robot.clearances>`) at least that large; a
+range that ends on interference names the pair.
 Angles are degrees in the result (it is read by people), radians inside.
 """
 
@@ -53,6 +56,8 @@ class AxisRange:
     tensions: np.ndarray
     lower: RangeEnd | None  # None: the home attitude itself is not feasible
     upper: RangeEnd | None
+    clearance: np.ndarray | None = None  # (n,) smallest clearance, m (with clearance checks)
+    interference: np.ndarray | None = None  # (n,) tensions feasible, clearance too small
 
     @property
     def range_deg(self) -> tuple[float, float] | None:
@@ -72,6 +77,7 @@ class Map2D:
     feasible: np.ndarray
     margin: np.ndarray
     cond: np.ndarray
+    interference: np.ndarray | None = None  # tensions feasible, clearance too small
 
     @property
     def feasible_fraction(self) -> float:
@@ -89,6 +95,7 @@ class WorkspaceResult:
     home: np.ndarray
     sweeps: dict[str, AxisRange]
     maps: dict[str, Map2D] = field(default_factory=dict)
+    clearance_min: float | None = None  # m, when interference was checked
 
     def ranges(self) -> dict[str, tuple[float, float] | None]:
         """Feasible single-axis ranges (deg, open intervals) by axis name."""
@@ -98,6 +105,8 @@ class WorkspaceResult:
         """Human-readable table of the ranges, their ends and the map coverage."""
         lim = f"[{self.t_min.min():g}, {self.t_max.max():g}] N"
         lines = [f"{self.problem}: wind {self.wind_speed:g} m/s, tension limits {lim}"]
+        if self.clearance_min is not None:
+            lines[0] += f", clearance >= {1e3 * self.clearance_min:g} mm"
         for name, s in self.sweeps.items():
             if s.range_deg is None:
                 lines.append(f"  {name:<5}  no feasible pose at attitude 0")
@@ -113,6 +122,11 @@ class WorkspaceResult:
             lines.append(
                 f"  map {m.axes[0]} x {m.axes[1]}: {100 * m.feasible_fraction:.1f} % "
                 f"of {m.feasible.size} poses feasible"
+                + (
+                    f", {100 * np.mean(m.interference):.1f} % lost to interference"
+                    if m.interference is not None
+                    else ""
+                )
             )
         return "\n".join(lines)
 
@@ -126,8 +140,9 @@ def _cond(A: np.ndarray) -> np.ndarray:
 class _Evaluator:
     """Feasibility of batches of poses for one rig, limits and wind (tension solves batched)."""
 
-    def __init__(self, robot, wind_speed, aero, t_min, t_max, progress):
+    def __init__(self, robot, wind_speed, aero, t_min, t_max, progress, clearance=None):
         self.robot = robot
+        self.clearance = clearance
         self.V = float(wind_speed)
         self.aero = aero
         self.t_min, self.t_max = t_min, t_max
@@ -136,7 +151,8 @@ class _Evaluator:
 
     def __call__(self, P: np.ndarray, desc: str = "", chunk: int = 400):
         N = P.shape[0]
-        out = {k: [] for k in ("feasible", "status", "margin", "cond", "tensions")}
+        keys = ("feasible", "status", "margin", "cond", "tensions", "clearance", "interference")
+        out = {k: [] for k in keys}
         bar = None
         if self.progress:
             from tqdm import tqdm
@@ -150,7 +166,14 @@ class _Evaluator:
                 self.robot, Pc, w, solver=self.solver, t_min=self.t_min, t_max=self.t_max, A=A
             )
             cond = _cond(A)
-            out["feasible"].append(b.ok & np.isfinite(cond))
+            ok = b.ok & np.isfinite(cond)
+            if self.clearance is not None:
+                c = self.robot.clearances(Pc).minimum
+                clear = c >= self.clearance
+                out["clearance"].append(c)
+                out["interference"].append(ok & ~clear)
+                ok = ok & clear
+            out["feasible"].append(ok)
             out["status"].append(b.status)
             out["margin"].append(b.margin)
             out["cond"].append(cond)
@@ -159,7 +182,7 @@ class _Evaluator:
                 bar.update(len(Pc))
         if bar is not None:
             bar.close()
-        return {k: np.concatenate(v) for k, v in out.items()}
+        return {k: np.concatenate(v) if v else None for k, v in out.items()}
 
 
 def _pose(home, axis_values: dict[str, float]) -> np.ndarray:
@@ -173,6 +196,12 @@ def _end_reason(ev: _Evaluator, spec, X_in: np.ndarray, X_out: np.ndarray, angle
     """Why the range stops between a feasible X_in and a non-feasible X_out (both very close)."""
     r_out = ev(X_out[None])
     r_in = ev(X_in[None])
+    if r_out["interference"] is not None and r_out["interference"][0]:
+        c = ev.robot.clearances(X_out)
+        return (
+            f"interference: {c.closest} clearance {1e3 * c.minimum:.2f} mm "
+            f"< {1e3 * ev.clearance:g} mm beyond it (tensions still feasible)"
+        )
     if not np.isfinite(r_out["cond"][0]):
         A, _ = pose_data(ev.robot, X_out)
         rank = int(np.linalg.matrix_rank(A, tol=RANK_TOL * np.linalg.norm(A, 2)))
@@ -228,6 +257,8 @@ def _sweep(ev: _Evaluator, spec, home, axis: str, n: int, tol_deg: float) -> Axi
         r["tensions"],
         ends[0],
         ends[1],
+        r["clearance"],
+        r["interference"],
     )
 
 
@@ -246,6 +277,7 @@ def _map(ev: _Evaluator, home, axes: tuple[str, str], n: int) -> Map2D:
         r["feasible"].reshape(shape),
         r["margin"].reshape(shape),
         r["cond"].reshape(shape),
+        None if r["interference"] is None else r["interference"].reshape(shape),
     )
 
 
@@ -287,6 +319,7 @@ def analyse(
     maps: bool = True,
     tol_deg: float = 1e-4,
     progress: bool | None = None,
+    clearance: float | None = None,
 ) -> WorkspaceResult:
     """Wrench-feasible orientation workspace of ``robot`` at its home position.
 
@@ -298,28 +331,36 @@ def analyse(
         map_points: angles per axis of the 2-D maps (61 = 3 deg step).
         tol_deg: precision of the range ends (bisection).
         progress: tqdm bar (default: when stderr is a terminal).
+        clearance: m; also require every clearance (wire-wire, wire-shape, shape-wall) to be at
+            least this (None: tensions only). ``robot.geometry.interference.clearance_min`` is
+            the rig's own value.
     """
     sweep_points = _count("sweep_points", sweep_points, 3, MAX_POINTS)
     map_points = _count("map_points", map_points, 2, 2001)
     wind_speed = _number("wind_speed", wind_speed, 0.0, loads.MAX_WIND)
     tol_deg = _number("tol_deg", tol_deg, 1e-9, 90.0)
+    if clearance is not None:
+        clearance = _number("clearance", clearance, 0.0, 1.0)
     if progress is None:
         progress = sys.stderr.isatty()
     spec = make_spec(robot, t_min=t_min, t_max=t_max)
-    ev = _Evaluator(robot, wind_speed, aero, spec.t_min, spec.t_max, progress)
+    ev = _Evaluator(robot, wind_speed, aero, spec.t_min, spec.t_max, progress, clearance)
     home = robot.home
     sweeps = {a: _sweep(ev, spec, home, a, int(sweep_points), tol_deg) for a in AXES}
     mp = {f"{a} x {b}": _map(ev, home, (a, b), int(map_points)) for a, b in MAPS} if maps else {}
     return WorkspaceResult(
-        robot.geometry.name, float(wind_speed), spec.t_min, spec.t_max, home, sweeps, mp
+        robot.geometry.name, float(wind_speed), spec.t_min, spec.t_max, home, sweeps, mp, clearance
     )
 
 
 # --------------------------------------------------------------------------- plots
 def _title(result: WorkspaceResult) -> str:
+    clear = (
+        "" if result.clearance_min is None else f", clearance >= {1e3 * result.clearance_min:g} mm"
+    )
     return (
         f"{result.problem}: wind {result.wind_speed:g} m/s, tension limits "
-        f"[{result.t_min.min():g}, {result.t_max.max():g}] N"
+        f"[{result.t_min.min():g}, {result.t_max.max():g}] N{clear}"
     )
 
 
@@ -331,17 +372,23 @@ def _draw_sweeps(axs, result: WorkspaceResult, wire_names=None) -> None:
             ax.plot(s.angles_deg, t[:, i], lw=1.2, label=label)
         ax.axhline(result.t_min.min(), color="k", ls="--", lw=1)
         ax.axhline(result.t_max.max(), color="k", ls="--", lw=1)
-        ax.fill_between(
-            s.angles_deg,
-            0,
-            1,
-            where=~s.feasible,
-            color="red",
-            alpha=0.15,
-            transform=ax.get_xaxis_transform(),
-            step="mid",
-            label="not feasible",
-        )
+        blocked = s.interference if s.interference is not None else np.zeros_like(s.feasible)
+        for where, color, label in (
+            (~s.feasible & ~blocked, "red", "tensions infeasible"),
+            (blocked, "orange", "interference"),
+        ):
+            if where.any():
+                ax.fill_between(
+                    s.angles_deg,
+                    0,
+                    1,
+                    where=where,
+                    color=color,
+                    alpha=0.2,
+                    transform=ax.get_xaxis_transform(),
+                    step="mid",
+                    label=label,
+                )
         rng = s.range_deg
         ax.set_title(
             f"{name}: "
@@ -355,6 +402,8 @@ def _draw_sweeps(axs, result: WorkspaceResult, wire_names=None) -> None:
 
 
 def _draw_maps(fig, axs, result: WorkspaceResult) -> None:
+    from matplotlib.colors import ListedColormap
+
     ms = list(result.maps.values())
     vmax = max(float(np.max(m.margin[m.feasible], initial=1.0)) for m in ms)
     for ax, m in zip(axs, ms, strict=True):
@@ -363,13 +412,26 @@ def _draw_maps(fig, axs, result: WorkspaceResult) -> None:
         pc = ax.pcolormesh(
             m.angles2_deg, m.angles1_deg, M, shading="nearest", cmap="viridis", vmin=0.0, vmax=vmax
         )
+        if m.interference is not None and m.interference.any():
+            ax.pcolormesh(
+                m.angles2_deg,
+                m.angles1_deg,
+                np.ma.masked_where(~m.interference, np.ones_like(m.margin)),
+                shading="nearest",
+                cmap=ListedColormap(["orange"]),
+                vmin=0,
+                vmax=1,
+            )
         finite = np.where(np.isfinite(m.margin), m.margin, -1.0)
         if (finite > 0).any() and (finite <= 0).any():
             ax.contour(m.angles2_deg, m.angles1_deg, finite, levels=[0.0], colors="k", linewidths=1)
         ax.set_xlabel(f"{m.axes[1]} (deg)")
         ax.set_ylabel(f"{m.axes[0]} (deg)")
+        blocked = "" if m.interference is None else ", orange: interference"
         ax.set_title(
-            f"{m.axes[0]} x {m.axes[1]}: {100 * m.feasible_fraction:.1f} % feasible (grey: not)"
+            f"{m.axes[0]} x {m.axes[1]}: {100 * m.feasible_fraction:.1f} % feasible "
+            f"(grey: tensions{blocked})",
+            fontsize=10,
         )
         fig.colorbar(pc, ax=ax, label="tension margin (N)")
 

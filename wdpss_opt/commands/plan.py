@@ -32,6 +32,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="compile the interval functions to C (30-60 s once, then cached)",
     )
+    p.add_argument(
+        "--animate",
+        metavar="FILE",
+        help="write a 3-D animation of the planned sweep (.gif, or .mp4 with ffmpeg)",
+    )
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 
@@ -61,6 +66,10 @@ def run(args: argparse.Namespace) -> int:
         writable_output("--out", args.out)
     if plot is not None:
         writable_output("--plot", plot, plot=True)
+    if args.animate:
+        if Path(args.animate).suffix.lower() not in (".gif", ".mp4"):
+            raise InputError(f"--animate: {args.animate}: write a .gif or an .mp4")
+        writable_output("--animate", args.animate)
     p = plan(
         sc, intervals=args.intervals, solver=args.solver, compile=True if args.compile else None
     )
@@ -78,7 +87,37 @@ def run(args: argparse.Namespace) -> int:
             raise write_failed("--plot", plot, exc) from None
     if not args.quiet:
         _summary(sc, p, plot, saved)
+    if args.animate:
+        path = _animate(sc, p, args.animate, progress=not args.quiet)
+        if not args.quiet:
+            print(f"  animation: {path}")
     return 0
+
+
+#: Frames per second of ``--animate``, and most frames (a long sweep is shown faster).
+FPS, MAX_FRAMES = 10, 200
+
+
+def _animate(sc, p, path: str, progress: bool) -> Path:
+    import sys
+
+    from ..scene import animate
+    from .common import write_failed
+
+    n = int(min(MAX_FRAMES, max(2, round(p.duration * FPS) + 1)))
+    t = np.linspace(0.0, p.duration, n)
+    try:
+        return animate(
+            sc.robot,
+            t,
+            p.sample(t)[0],
+            path,
+            fps=FPS,
+            title=sc.name,
+            progress=progress and sys.stderr.isatty(),
+        )
+    except OSError as exc:
+        raise write_failed("--animate", path, exc) from None
 
 
 def _summary(sc, p, plot, out) -> None:
@@ -108,6 +147,17 @@ def _summary(sc, p, plot, out) -> None:
         f"  actuator force: {p.tau.min():.2f} .. {p.tau.max():.2f} N; peak wire speed "
         f"{st['wire_speed_max']:.3f} m/s"
     )
+    if "clearance_min" in st:
+        limit = sc.limits.clearance_min
+        print(
+            f"  clearance: smallest {1e3 * st['clearance_min']:.2f} mm ({st['clearance_pair']}, "
+            f"t = {st['clearance_time']:.2f} s)"
+            + (
+                f"; limit {1e3 * limit:g} mm"
+                if limit is not None
+                else ("; CONTACT (no limit set)" if st["clearance_min"] < 0 else "; not limited")
+            )
+        )
     print(
         f"  solver: {st['solver']} {st['status']}, {st['iterations']} iterations, solve "
         f"{st['solve_time']:.2f} s, build {st['build_time']:.2f} s"

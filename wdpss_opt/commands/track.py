@@ -123,6 +123,13 @@ def _print_summary(s: dict) -> None:
         f"slack events {s['slack_events']}; {_status_line(s)}; "
         f"controller {s['controller_us_median']:.0f} us/step{div}"
     )
+    if s.get("clearance_min_mm") is not None:
+        print(f"  smallest clearance {s['clearance_min_mm']:.2f} mm")
+    for c in s.get("contacts", []):
+        print(
+            f"  contact: {c['pair']} from {c['time']:.3f} s to {c['end']:.3f} s, "
+            f"deepest {c['clearance_mm']:.2f} mm"
+        )
 
 
 def _plot(results: dict, path: str, title: str) -> None:

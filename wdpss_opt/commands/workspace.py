@@ -38,6 +38,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--t-min", type=float, default=None, help="override the lower tension limit, N")
     p.add_argument("--t-max", type=float, default=None, help="override the upper tension limit, N")
+    p.add_argument(
+        "--clearance",
+        type=float,
+        nargs="?",
+        const=-1.0,
+        default=None,
+        metavar="M",
+        help="also require every wire-wire, wire-model and model-wall clearance >= M metres "
+        "(alone: the geometry's [interference] clearance_min)",
+    )
     p.add_argument("--no-maps", action="store_true", help="single-axis sweeps only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -69,6 +79,11 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:  # before the analysis: a bad path must not cost it
         writable_output("--plot", args.plot, plot=True)
     robot = Robot.from_file(_problem_path(args.problem))
+    clearance = args.clearance
+    if clearance == -1.0:
+        clearance = robot.geometry.interference.clearance_min
+    if clearance is not None and not (math.isfinite(clearance) and 0 <= clearance <= 1):
+        raise InputError(f"--clearance: must be within 0 .. 1 m, got {clearance}")
     progress = (not args.quiet) and sys.stderr.isatty()
     speeds = [0.0] + ([args.wind] if args.wind > 0 else [])
     results = []
@@ -82,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
             map_points=args.grid,
             maps=not args.no_maps,
             progress=progress,
+            clearance=clearance,
         )
         results.append(res)
         print(res.summary())

@@ -256,6 +256,21 @@ class Robot:
         return self.call("residual", X, Xd, Xdd, tau, self._w(w_ext, X))[0]
 
     # ------------------------------------------------------------------ forward kinematics
+    # ------------------------------------------------------------------ interference
+    def clearances(self, X):
+        """Exact clearances at one pose (6,) or many (N, 6): wire-wire, wire-shape, shape-wall
+        (m, :class:`~wdpss_opt.model.clearance.Clearances`; conventions in that module)."""
+        from .clearance import clearances
+
+        return clearances(self, X)
+
+    def clearance_function(self):
+        """The smooth CasADi clearances of the primitives (a
+        :class:`~wdpss_opt.model.clearance.ClearanceFunction`), built once."""
+        from .clearance import build_clearance_function
+
+        return self.derived("clearance_function", lambda: build_clearance_function(self.geometry))
+
     def fk(self, lengths, near=None, **options):
         """Pose from wire lengths; the closed-form branch nearest ``near`` (or numeric).
 

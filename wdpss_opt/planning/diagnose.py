@@ -111,6 +111,7 @@ def violations(nlp: NLP, out: dict, data: dict) -> dict:
         "eq": eq,
         "t": vg[nlp.ig_t],
         "v": vg[nlp.ig_v],
+        "c": vg[nlp.ig_c],
         "max": float(max(vg.max(initial=0), vx.max(initial=0))),
     }
 
@@ -191,6 +192,15 @@ def _describe_x(sc: Scenario, nlp: NLP, i: int, high: bool) -> tuple[str, int, i
 def _describe_g(sc: Scenario, nlp: NLP, i: int, high: bool) -> tuple[str, int, int]:
     names = sc.robot.geometry.wire_names
     lim = sc.limits
+    hit = np.argwhere(nlp.ig_c == i)
+    if hit.size:
+        k, q, c = (int(v) for v in hit[0])
+        return (
+            f"clearance: {nlp.clearance.labels[c]} below limits.clearance_min "
+            f"{lim.clearance_min:g} m",
+            k,
+            q,
+        )
     for arr, what in ((nlp.ig_t, "tension"), (nlp.ig_v, "wire speed")):
         hit = np.argwhere(arr == i)
         if hit.size:
@@ -219,7 +229,7 @@ def raise_failure(
     """Raise InfeasibleError (or SolverError) describing why the solve failed."""
     x, g = out["x"], out["g"]
     status = str(stats["status"])
-    ineq = np.concatenate([nlp.ig_t.ravel(), nlp.ig_v.ravel()])
+    ineq = np.concatenate([nlp.ig_t.ravel(), nlp.ig_v.ravel(), nlp.ig_c.ravel()])
     v_in = viol["g"][ineq]
     if viol["max"] <= 1e-5:
         raise SolverError(
@@ -271,7 +281,9 @@ def _hardest_limit(sc: Scenario, nlp: NLP, out: dict) -> tuple[str, int, int] | 
     """The tension, wire-speed or actuator-force limit with the largest multiplier, if any."""
     lam_g, lam_x = np.abs(out["lam_g"]), np.abs(out["lam_x"])
     cands = []
-    for arr in (nlp.ig_t, nlp.ig_v):
+    for arr in (nlp.ig_t, nlp.ig_v, nlp.ig_c):
+        if not arr.size:
+            continue
         i = int(arr.ravel()[np.argmax(lam_g[arr.ravel()])])
         cands.append((lam_g[i], "g", i))
     i = int(nlp.itau.ravel()[np.argmax(lam_x[nlp.itau.ravel()])])
@@ -282,3 +294,42 @@ def _hardest_limit(sc: Scenario, nlp: NLP, out: dict) -> tuple[str, int, int] | 
     if kind == "g":
         return _describe_g(sc, nlp, i, out["lam_g"][i] > 0)
     return _describe_x(sc, nlp, i, out["lam_x"][i] > 0)
+
+
+#: Samples per collocation interval of the clearance check between the nodes.
+CLEARANCE_SAMPLES = 10
+#: Tolerance of that check (m): the NLP meets the rows at the check points to its own tolerance.
+CLEARANCE_TOL = 1e-4
+
+
+def check_clearance(sc: Scenario, plan) -> None:
+    """Exact clearances along the plan on a fine grid (``CLEARANCE_SAMPLES`` per interval,
+    meshes included); recorded in ``plan.stats`` (``clearance_min`` m, ``clearance_pair``,
+    ``clearance_time`` s). With ``limits.clearance_min`` set, a plan whose clearance falls below
+    it between the nodes raises :class:`InfeasibleError` naming the pair and the time."""
+    g = sc.robot.geometry
+    if not g.shapes and g.tunnel is None and not np.any(g.cable_diameter > 0):
+        if sc.limits.clearance_min is None:
+            return
+    s = np.linspace(0.0, 1.0, CLEARANCE_SAMPLES, endpoint=False)
+    t = np.concatenate([(plan.t[:-1, None] + s * np.diff(plan.t)[:, None]).ravel(), plan.t[-1:]])
+    X = plan.sample(t)[0]
+    c = sc.robot.clearances(X)
+    k = int(np.argmin(c.minimum))
+    plan.stats["clearance_min"] = float(c.minimum[k])
+    plan.stats["clearance_pair"] = c.closest[k]
+    plan.stats["clearance_time"] = float(t[k])
+    cmin = sc.limits.clearance_min
+    if cmin is not None and c.minimum[k] < cmin - CLEARANCE_TOL:
+        ax = AXES[sc.sweep.axis]
+        meshes = [s.name for s in g.shapes if s.kind == "mesh"]
+        why = (
+            "on a mesh shape, which the planner does not constrain (use primitives)"
+            if any(f"shape {m!r}" in c.closest[k] for m in meshes)
+            else "between the collocation nodes; use more intervals"
+        )
+        raise InfeasibleError(
+            f"clearance: {c.closest[k]} is {1e3 * c.minimum[k]:.2f} mm at t = {t[k]:.3f} s "
+            f"({sc.sweep.axis} {math.degrees(X[k, ax]):.2f} deg), below limits.clearance_min "
+            f"{1e3 * cmin:g} mm {why} [{sc.source}]"
+        )

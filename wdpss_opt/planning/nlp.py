@@ -12,7 +12,10 @@ Constraints per interval: the collocation equations ``sum_r C_rj X_r = h Xd_j`` 
 (no 6 x 6 solve in the NLP: this is what keeps the Hessian cheap), continuity
 ``z_{k+1} = sum_r D_r z_r``, and the path constraints at every check point: tensions
 ``tensions_implicit`` within the limits and wire speeds ``wire_rates`` within +/- the maximum. The
-checks at tau = 0 and 1 make the tension limits hold on both sides of every jump of tau.
+checks at tau = 0 and 1 make the tension limits hold on both sides of every jump of tau. With
+``limits.clearance_min`` set, the elementary clearances of
+:func:`wdpss_opt.model.clearance.build_clearance_function` (wire-wire, wire-primitive,
+shape-wall) are path rows at every check point as well.
 
 Everything that varies between sweeps of one shape is a parameter (fixed step lengths, wind speed,
 t_ref, the weights) or a bound (angles, references, limits), so re-solving never rebuilds.
@@ -126,7 +129,7 @@ class NLP:
         self.np_ = len(self.fixed_phases) + 1 + n + 3
         self._layout_maps(lay)
         self.F = self._interval_function(robot, lay)
-        self.local = local_derivatives(self.F, self.neq_loc + 2 * self.nt_loc, compile)
+        self.local = local_derivatives(self.F, self.GR.shape[0], compile)
         self._build()
         self.symbolic_time = time.perf_counter() - t0
         self._solvers: dict = {}
@@ -155,15 +158,18 @@ class NLP:
         self.nw = self.GI.shape[0]
         neq = 12 * d + 6 * m + 12
         self.neq_loc, self.nt_loc = neq, n * m
+        self.clearance = self.robot.clearance_function() if lay.clearance else None
+        nc = len(self.clearance.labels) if self.clearance is not None else 0
         # g is stage-ordered (what fatrop's structure detection needs): interval k owns rows
-        # k * nloc + (equalities, tensions, wire speeds); periodicity rows come last
-        nloc = neq + 2 * self.nt_loc
+        # k * nloc + (equalities, tensions, wire speeds, clearances); periodicity rows come last
+        nloc = neq + 2 * self.nt_loc + nc * m
         base = nloc * np.arange(K)[:, None]
         self.ig_eq = np.concatenate(
             [(base + np.arange(neq)).ravel(), K * nloc + np.arange(12 if lay.periodic else 0)]
         )
         self.ig_t = (base + neq + np.arange(self.nt_loc)).reshape(K, m, n)
         self.ig_v = (base + neq + self.nt_loc + np.arange(self.nt_loc)).reshape(K, m, n)
+        self.ig_c = (base + neq + 2 * self.nt_loc + np.arange(nc * m)).reshape(K, m, nc)
         self.ng = K * nloc + (12 if lay.periodic else 0)
         self.ig_tag = [(k, "dynamics") for k in range(K) for _ in range(nloc)]
         self.ig_tag += [(K - 1, "periodicity")] * (12 if lay.periodic else 0)
@@ -191,17 +197,19 @@ class NLP:
             ca.vec(dZ[0:6, :] - h * Zc[6:12, :]), ca.vec(dZ[6:12, :] - h * A[:, 1 : d + 1])
         )
         states = [z0] + [Zc[:, j] for j in range(d)] + ([z1] if m > d + 1 else [])
-        res, ts, lds, eff = [], [], [], 0
+        res, ts, lds, cs, eff = [], [], [], [], 0
         for q, zq in enumerate(states):
             r, t, ld = pf(zq[0:6], zq[6:12], A[:, q], tau, V)
             res.append(r)
             ts.append(t)
             lds.append(ld)
+            if self.clearance is not None:
+                cs.append(self.clearance.function(zq[0:6]))
             if 1 <= q <= d:
                 e = t - tref if lay.effort_kind == "tension" else tau
                 eff += B[q - 1] * ca.sumsqr(e)
         cont = z1 - ca.mtimes(Zall, ca.DM(D))
-        g = ca.vertcat(cont, coll, *res, *ts, *lds)  # gap-closing rows first (fatrop's order)
+        g = ca.vertcat(cont, coll, *res, *ts, *lds, *cs)  # gap-closing rows first (fatrop's)
         return ca.Function("interval", [w, V, tref], [g, h * eff])
 
     # ------------------------------------------------------------------ NLP and derivatives

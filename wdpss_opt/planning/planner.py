@@ -147,7 +147,9 @@ class Planner:
         if not (stats["success"] or status in _OK) or viol["max"] > 1e-5:
             diagnose.raise_failure(sc, lay, nlp, out, data, stats, viol)
         self.last = {"x": out["x"], "lam_x": out["lam_x"], "lam_g": out["lam_g"], "p": data["p"]}
-        return _plan(sc, lay, nlp, out, data, stats)
+        plan = _plan(sc, lay, nlp, out, data, stats)
+        diagnose.check_clearance(sc, plan)
+        return plan
 
 
 def _rescaled(nlp: NLP, last: dict, p_new: np.ndarray) -> np.ndarray:
@@ -220,6 +222,8 @@ def _bounds(sc: Scenario, lay: Layout, nlp: NLP, T_guess) -> dict:
     lbg[nlp.ig_t] = lim.tension_min + lim.tension_margin
     ubg[nlp.ig_t] = lim.tension_max - lim.tension_margin
     lbg[nlp.ig_v], ubg[nlp.ig_v] = -lim.wire_speed_max, lim.wire_speed_max
+    if nlp.ig_c.size:
+        lbg[nlp.ig_c], ubg[nlp.ig_c] = lim.clearance_min, np.inf
     obj = sc.objective
     t_ref = (
         np.full(n, obj.t_ref)

@@ -54,6 +54,7 @@ class Layout:
     periodic: bool
     effort_kind: str
     aero_data: str | None = None  # aero coefficient file (None: shipped data), when wind is on
+    clearance: bool = False  # clearance rows at every check point (limits.clearance_min set)
 
     @property
     def key(self) -> tuple:
@@ -65,6 +66,7 @@ class Layout:
             self.periodic,
             self.effort_kind,
             self.aero_data if self.wind else None,
+            self.clearance,
         )
 
     @property
@@ -113,7 +115,14 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
             )
     aero = None if sc.aero_data is None else str(sc.aero_data)
     return Layout(
-        phases, col.degree, col.scheme, sc.wind_speed > 0, periodic, sc.objective.effort_kind, aero
+        phases,
+        col.degree,
+        col.scheme,
+        sc.wind_speed > 0,
+        periodic,
+        sc.objective.effort_kind,
+        aero,
+        sc.limits.clearance_min is not None,
     )
 
 

@@ -16,7 +16,7 @@ import numpy as np
 if TYPE_CHECKING:
     from .plant import Plant
 
-__all__ = ["SlackEvent", "resolve", "retension"]
+__all__ = ["ContactEvent", "SlackEvent", "contact_events", "resolve", "retension"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,37 @@ class SlackEvent:
     wire: int  # 0-based
     kind: str
     tension: float  # the would-be tension (slack) or the impulse in N s (re-tension)
+
+
+@dataclass(frozen=True)
+class ContactEvent:
+    """Interference along a run: from ``time`` (s) the clearance of ``pair`` (wire-wire,
+    wire-shape or shape-wall, see :meth:`Robot.clearances`) is below zero; ``clearance`` is the
+    smallest value (m) before it clears again at ``end`` (s; the run's end if it never does)."""
+
+    time: float
+    end: float
+    pair: str
+    clearance: float
+
+
+def contact_events(t: np.ndarray, minimum: np.ndarray, closest: list[str]) -> list[ContactEvent]:
+    """One event per stretch of periods whose smallest clearance is negative."""
+    bad = minimum < 0.0
+    events = []
+    k, K = 0, len(t)
+    while k < K:
+        if not bad[k]:
+            k += 1
+            continue
+        j = k
+        while j < K and bad[j]:
+            j += 1
+        deepest = k + int(np.argmin(minimum[k:j]))
+        end = float(t[j]) if j < K else float(t[-1])
+        events.append(ContactEvent(float(t[k]), end, closest[deepest], float(minimum[deepest])))
+        k = j
+    return events
 
 
 def resolve(plant: Plant, tau: np.ndarray, w_ext: np.ndarray) -> None:

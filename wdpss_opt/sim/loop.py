@@ -12,6 +12,7 @@ from ..errors import InputError
 from ..model import Robot
 from ..rotations import euler_zyx_from_matrix, rot_zyx_np, rotation_angle
 from ..signals import Controller, ControllerStatus, Load, Reference
+from .events import contact_events
 from .plant import Plant
 from .result import SimResult
 from .sensor import Sensor, SensorModel
@@ -83,6 +84,7 @@ def simulate(
     unilateral: bool = True,
     progress: Any = None,
     divergence: float = 0.5,
+    clearances: bool = True,
 ) -> SimResult:
     """Run the closed loop: plant (Eq. 6, unilateral wires) + sensor + controller at ``rate`` Hz.
 
@@ -106,6 +108,9 @@ def simulate(
             ``result.diverged_at`` holds the time (None for a complete run),
             ``result.stop_reason`` why and ``result.final_status`` the controller's status at
             the step it stopped on (its row is not in the result).
+        clearances: record the plant's smallest clearance in every period and the contacts
+            (clearance below 0) after the run, batched (``result.clearance``,
+            ``result.contacts``); False skips it.
 
     Raises :class:`InputError` for a run that cannot be computed (:func:`check_run`).
     """
@@ -176,7 +181,18 @@ def simulate(
         if progress is not None and (k % 100 == 99 or k == K - 1):
             progress.update(100 if k % 100 == 99 else (k % 100) + 1)
     Kd = K if diverged_at is None else int(round(diverged_at * rate))
+    clear, contacts = None, []
+    if clearances and Kd:
+        c = plant.clearances(out["X"][:Kd])
+        clear = c.minimum
+        bad = np.nonzero(clear < 0)[0]
+        labels = [""] * Kd
+        for i, label in zip(bad, c.closest_at(bad), strict=True):
+            labels[i] = label
+        contacts = contact_events(np.arange(Kd) * dt, clear, labels)
     return SimResult(
+        clearance=clear,
+        contacts=contacts,
         controller=getattr(controller, "name", type(controller).__name__),
         t=np.arange(Kd) * dt,
         X=out["X"][:Kd],

@@ -13,7 +13,7 @@ import numpy as np
 from ..errors import InputError
 from ..rotations import attack_angle, rot_zyx_np, rotation_angle
 from ..signals import ControllerStatus
-from .events import SlackEvent
+from .events import ContactEvent, SlackEvent
 
 __all__ = ["SimResult"]
 
@@ -27,7 +27,9 @@ class SimResult:
     period start, tension_lo / tension_hi (K, n) min / max over the substep boundaries,
     controller_time (K,) s, status (K,) :class:`~wdpss_opt.signals.ControllerStatus` values,
     events (slack/re-tension),
-    negative_tension_steps (bilateral runs), limits (t_min, t_max).
+    negative_tension_steps (bilateral runs), limits (t_min, t_max); clearance (K,) the smallest
+    wire-wire / wire-shape / shape-wall clearance of the plant in each period (m, None when not
+    computed) and contacts (:class:`~wdpss_opt.sim.events.ContactEvent`, clearance below 0).
     """
 
     controller: str
@@ -47,6 +49,15 @@ class SimResult:
     t_min: np.ndarray
     t_max: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
+    clearance: np.ndarray | None = None
+    contacts: list[ContactEvent] = field(default_factory=list)
+
+    @property
+    def clearance_min(self) -> float | None:
+        """Smallest clearance along the run (m), None when not computed."""
+        if self.clearance is None or self.clearance.size == 0:
+            return None
+        return float(np.min(self.clearance))
 
     @property
     def diverged_at(self) -> float | None:
@@ -133,7 +144,8 @@ class SimResult:
         "retension"), event_value (the would-be tension in N, or the impulse in N s); the
         counts slack_events and slack_times as before; controller, t_min, t_max,
         negative_tension_steps, and info (JSON: rate, substeps, duration, diverged_at,
-        stop_reason, final_status).
+        stop_reason, final_status). With clearances: clearance (K,) and the contacts as
+        contact_time, contact_end, contact_pair, contact_clearance.
         """
         path = Path(path)
         ev = self.events
@@ -163,8 +175,21 @@ class SimResult:
             t_max=np.asarray(self.t_max, dtype=float),
             negative_tension_steps=np.array(self.negative_tension_steps),
             info=np.array(json.dumps(self.info)),
+            **self._clearance_arrays(),
         )
         return path
+
+    def _clearance_arrays(self) -> dict[str, np.ndarray]:
+        if self.clearance is None:
+            return {}
+        c = self.contacts
+        return {
+            "clearance": np.asarray(self.clearance, dtype=float),
+            "contact_time": np.array([e.time for e in c], dtype=float),
+            "contact_end": np.array([e.end for e in c], dtype=float),
+            "contact_pair": np.array([e.pair for e in c], dtype=str),
+            "contact_clearance": np.array([e.clearance for e in c], dtype=float),
+        }
 
     @classmethod
     def load_npz(cls, path: str | Path) -> SimResult:
@@ -212,7 +237,22 @@ class SimResult:
                 d["event_time"], d["event_wire"], kinds, d["event_value"], strict=True
             )
         ]
+        clearance, contacts = None, []
+        if "clearance" in d:
+            clearance = d["clearance"].astype(float)
+            keys = ("contact_time", "contact_end", "contact_pair", "contact_clearance")
+            if clearance.shape != (K,) or any(k not in d for k in keys):
+                raise InputError(f"{path}: clearance: shape {clearance.shape} or contacts missing")
+            cols = [d[k] for k in keys]
+            if len({c.shape for c in cols}) != 1:
+                raise InputError(f"{path}: contact_*: arrays of different lengths")
+            contacts = [
+                ContactEvent(float(a), float(b), str(p), float(v))
+                for a, b, p, v in zip(*cols, strict=True)
+            ]
         return cls(
+            clearance=clearance,
+            contacts=contacts,
             controller=str(d["controller"]),
             t=d["t"].astype(float),
             X=d["X"].astype(float),

@@ -56,6 +56,11 @@ def summarise(res: SimResult, reference: Any = None) -> dict[str, Any]:
         "controller_us_median": (
             float(1e6 * np.median(res.controller_time)) if res.t.size else float("nan")
         ),
+        "clearance_min_mm": None if res.clearance_min is None else 1e3 * res.clearance_min,
+        "contacts": [
+            {"time": c.time, "end": c.end, "pair": c.pair, "clearance_mm": 1e3 * c.clearance}
+            for c in res.contacts
+        ],
     }
     complete = res.t.size and res.t[-1] >= reference.duration - 1e-9 if reference else False
     if complete and hasattr(reference, "time_of") and res.diverged_at is None:

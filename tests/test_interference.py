@@ -1,0 +1,342 @@
+"""Interference: shapes in geometry files, clearances of a rig, and where they are used.
+
+Every clearance is checked against an independent brute force written here: dense sampling of
+the wires and shapes with plain point formulas, never the kernels of wdpss_opt.distances.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wdpss_opt import Robot
+from wdpss_opt.errors import GeometryError, InfeasibleError  # noqa: F401 (used below)
+from wdpss_opt.geometry import Geometry
+from wdpss_opt.rotations import rot_zyx_np
+from wdpss_opt.shapes import Box, Capsule, CylinderTunnel, Interference, Mesh
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "problems" / "wdpss8_paper.toml"
+MESH = ROOT / "problems" / "meshes" / "f15_like.stl"
+
+
+@pytest.fixture(scope="module")
+def robot() -> Robot:
+    return Robot.from_file(PAPER)
+
+
+# ------------------------------------------------------------------ brute force (independent)
+def _point_segment(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points q (..., 3) to the segment a-b, by projection."""
+    d = b - a
+    s = np.clip(((q - a) @ d) / max(d @ d, 1e-300), 0.0, 1.0)
+    return np.linalg.norm(q - a - s[..., None] * d, axis=-1)
+
+
+def _point_box_signed(q: np.ndarray, box: Box) -> np.ndarray:
+    """Signed distance of points q (..., 3, body frame) to a box: outside by clipping,
+    inside minus the distance to the nearest face."""
+    loc = (q - box.center) @ box.rotation
+    h = box.half
+    outside = np.linalg.norm(loc - np.clip(loc, -h, h), axis=-1)
+    inside = np.min(h - np.abs(loc), axis=-1)
+    return np.where(inside > 0, -inside, outside)
+
+
+def _wire_points(robot: Robot, X: np.ndarray, i: int, k: int, body: bool, exclude: float):
+    """k points along wire i at pose X (fixed or body frame), without ``exclude`` m at the joint."""
+    g = robot.geometry
+    R, p = rot_zyx_np(X[3:]), X[:3]
+    B, P = g.base[i], p + R @ g.attach[i]
+    u = (B - P) / np.linalg.norm(B - P)
+    s = np.linspace(0.0, 1.0, k)[:, None]
+    start = P + exclude * u
+    pts = start + s * (B - start)
+    return (pts - p) @ R if body else pts
+
+
+def _brute(robot: Robot, X: np.ndarray, k: int = 3000) -> dict:
+    g = robot.geometry
+    r = 0.5 * g.cable_diameter
+    n, m = g.n_wires, len(g.shapes)
+    ex = g.interference.joint_exclusion
+    ws = np.full((n, m), np.inf)
+    for i in range(n):
+        q = _wire_points(robot, X, i, k, body=True, exclude=ex)
+        for j, s in enumerate(g.shapes):
+            if isinstance(s, Capsule):
+                d = _point_segment(q, s.a, s.b) - s.radius
+            elif isinstance(s, Box):
+                d = _point_box_signed(q, s)
+            else:
+                continue
+            ws[i, j] = d.min() - r[i]
+    ww = np.full((n, n), np.inf)
+    for i in range(n):
+        qi = _wire_points(robot, X, i, 700, body=False, exclude=0.0)
+        for j in range(i + 1, n):
+            if np.allclose(g.base[i], g.base[j]) or np.allclose(g.attach[i], g.attach[j]):
+                continue
+            qj = _wire_points(robot, X, j, 700, body=False, exclude=0.0)
+            dd = np.linalg.norm(qi[:, None, :] - qj[None, :, :], axis=-1)
+            ww[i, j] = ww[j, i] = dd.min() - r[i] - r[j]
+    return {"wire_shape": ws, "wire_wire": ww}
+
+
+def _random_poses(robot: Robot, N: int, seed: int, spread: float = 0.6) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    X = np.tile(robot.home, (N, 1))
+    X[:, :3] += rng.uniform(-0.05, 0.05, (N, 3))
+    X[:, 3:] = rng.uniform(-spread, spread, (N, 3))
+    return X
+
+
+# ------------------------------------------------------------------ clearances of a rig
+def test_paper_rig_clearances_match_brute_force_sampling(robot):
+    X = _random_poses(robot, 4, seed=1)
+    X[0] = robot.home
+    c = robot.clearances(X)
+    for k in range(len(X)):
+        b = _brute(robot, X[k])
+        exact, brute = c.wire_shape[k], b["wire_shape"]
+        fin = np.isfinite(brute)
+        # sampling can only miss the minimum: brute >= exact, by at most the sample spacing
+        # (wires are at most 2 m long, 3000 samples: half a spacing is 0.33 mm)
+        assert np.all(brute[fin] >= exact[fin] - 1e-12)
+        assert np.all(brute[fin] - exact[fin] <= 4e-4)
+        e2, b2 = c.wire_wire[k], b["wire_wire"]
+        fin = np.isfinite(b2)
+        assert np.array_equal(np.isfinite(e2), fin)
+        assert np.all(b2[fin] >= e2[fin] - 1e-12)
+        assert np.all(b2[fin] - e2[fin] <= 3e-3)  # 700 samples per wire: 1.5 mm per wire
+        assert np.allclose(e2, e2.T)
+        assert c.minimum[k] == pytest.approx(
+            min(exact.min(), e2.min(), c.shape_wall[k].min()), abs=0
+        )
+
+
+def test_one_pose_equals_the_batch_and_pairs_sharing_a_joint_are_inf(robot):
+    X = _random_poses(robot, 3, seed=2)
+    c = robot.clearances(X)
+    c1 = robot.clearances(X[1])
+    assert np.array_equal(c1.wire_shape, c.wire_shape[1])
+    assert c1.minimum == c.minimum[1] and c1.closest == c.closest[1]
+    g = robot.geometry
+    # wires 1 and 2 share the base (0, 0, 0); 1, 3 and 7 the nose joint; the diagonal
+    for i, j in ((0, 1), (0, 2), (2, 6), (3, 3)):
+        assert np.isinf(c1.wire_wire[i, j])
+    assert np.array_equal(g.base[0], g.base[1])
+
+
+def test_shape_wall_is_the_farthest_surface_point(robot):
+    """Cylinder of radius 1 m about y = 0, z = 1: sample every shape's surface and compare."""
+    g = robot.geometry
+    X = _random_poses(robot, 4, seed=3, spread=1.2)
+    c = robot.clearances(X)
+    rng = np.random.default_rng(0)
+    for k in range(len(X)):
+        R, p = rot_zyx_np(X[k, 3:]), X[k, :3]
+        for j, s in enumerate(g.shapes):
+            if isinstance(s, Capsule):  # points on the two end spheres and along the side
+                d = rng.normal(size=(4000, 3))
+                d /= np.linalg.norm(d, axis=1, keepdims=True)
+                t = rng.uniform(0, 1, (4000, 1))
+                q = s.a + t * (s.b - s.a) + s.radius * d
+                q = np.concatenate([q, s.a + s.radius * d, s.b + s.radius * d])
+            else:
+                q = s.corners()
+            w = p + q @ R.T
+            radial = np.hypot(w[:, 1], w[:, 2] - 1.0)
+            brute = (1.0 - radial).min()
+            assert brute >= c.shape_wall[k, j] - 1e-12
+            assert brute - c.shape_wall[k, j] <= 2e-3
+
+
+def _two_wire_rig(base2, attach2, **kw) -> Robot:
+    """The paper rig with wire 8 moved (a rig built in code for constructed cases)."""
+    g = Geometry.from_file(PAPER)
+    base = g.base.copy()
+    attach = g.attach.copy()
+    base[7], attach[7] = base2, attach2
+    return Robot(dataclasses.replace(g, base=base, attach=attach, **kw))
+
+
+def test_constructed_cases_crossing_and_through_a_capsule_and_tangent_to_a_box():
+    # wire 8 passes through the midpoint of wire 4 at home: crossing wires, distance 0
+    g = Geometry.from_file(PAPER)
+    X = g.home
+    R = rot_zyx_np(X[3:])
+    P4 = X[:3] + R @ g.attach[3]
+    mid = 0.5 * (P4 + g.base[3])
+    a8 = np.array([0.2, 0.3, 0.0])
+    P8 = X[:3] + R @ a8
+    rob = _two_wire_rig(P8 + 2.0 * (mid - P8), a8, shapes=(), cable_diameter=np.zeros(8))
+    c = rob.clearances(X)
+    assert c.wire_wire[3, 7] == pytest.approx(0.0, abs=1e-12)
+    assert c.minimum == pytest.approx(0.0, abs=1e-12)
+    # the same wire through a capsule around wire 4's midpoint (body frame = fixed here, home
+    # attitude 0): the depth is the radius, minus the wire radius
+    cap = Capsule("probe", mid - X[:3] - [0, 0, 0.05], mid - X[:3] + [0, 0, 0.05], 0.02)
+    rob = _two_wire_rig(
+        P8 + 2.0 * (mid - P8),
+        a8,
+        shapes=(cap,),
+        cable_diameter=np.full(8, 0.002),
+        interference=Interference(0.0, 0.0),
+    )
+    c = rob.clearances(X)
+    assert c.wire_shape[3, 0] == pytest.approx(-0.02 - 0.001, abs=1e-12)
+    # a box whose top face is tangent to wire 5 (from (0, -0.6488, 1) up to (0, 0, 2)): a box
+    # under the wire's midpoint, rotated so its top face holds the wire direction
+    B5 = g.base[4]
+    P5 = X[:3] + R @ g.attach[4]
+    u = (B5 - P5) / np.linalg.norm(B5 - P5)
+    nrm = np.cross(u, [1.0, 0.0, 0.0])
+    nrm /= np.linalg.norm(nrm)
+    rot = np.column_stack([u, np.cross(nrm, u), nrm])  # box axes: along, across, normal
+    if np.linalg.det(rot) < 0:
+        rot[:, 1] *= -1
+    m5 = 0.5 * (B5 + P5)
+    box = Box("tangent", m5 - X[:3] - 0.01 * nrm, [0.1, 0.1, 0.02], rot)
+    rob = Robot(dataclasses.replace(g, shapes=(box,), cable_diameter=np.zeros(8)))
+    c = rob.clearances(X)
+    assert c.wire_shape[4, 0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_mesh_shape_distance_against_sampling_and_cut_is_minus_radius(tmp_path):
+    g = Geometry.from_file(PAPER)
+    text = PAPER.read_text().split("[[shape]]")[0]  # no primitives, then the shipped mesh
+    f = tmp_path / "mesh_rig.toml"
+    f.write_text(text + f'[[shape]]\nkind = "mesh"\nname = "f15"\nfile = "{MESH}"\n')
+    rob = Robot.from_file(f)
+    (mesh,) = rob.geometry.shapes
+    assert isinstance(mesh, Mesh) and len(mesh.faces) > 100
+    X = _random_poses(rob, 3, seed=4, spread=0.5)
+    c = rob.clearances(X)
+    # brute: distance from wire samples to a dense sampling of every triangle
+    rng = np.random.default_rng(1)
+    tri = mesh.triangles
+    u, v = rng.uniform(0, 1, (2, 60))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    surf = (tri[:, 0, None] + u[None, :, None] * (tri[:, 1] - tri[:, 0])[:, None]
+            + v[None, :, None] * (tri[:, 2] - tri[:, 0])[:, None]).reshape(-1, 3)  # fmt: skip
+    r = 0.5 * g.cable_diameter[0]
+    for k in range(len(X)):
+        for i in (0, 4, 3):
+            q = _wire_points(rob, X[k], i, 200, body=True, exclude=g.interference.joint_exclusion)
+            d = np.min(np.linalg.norm(q[:, None] - surf[None, ::9], axis=-1))
+            assert d - r >= c.wire_shape[k, i, 0] - 1e-9
+            assert d - r - c.wire_shape[k, i, 0] <= 0.03  # surface sampling is coarse
+    # a pose where a wire runs through the model: the mesh clearance is -radius exactly
+    Xp = rob.home.copy()
+    Xp[4] = np.deg2rad(52.5)  # pitch: wire 1 runs along the fuselage
+    cp = rob.clearances(Xp)
+    assert cp.wire_shape[0, 0] == pytest.approx(-r, abs=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("entry", "field", "reason"),
+    [
+        ('kind = "capsule"\na = [0, 0, 0]\nb = [1, 0, 0]\nradius = 0.0', "shape[0].radius", "> 0"),
+        ('kind = "capsule"\na = [0, 0, 0]\nb = [1, 0, 0]\nradius = -1', "shape[0].radius", "> 0"),
+        ('kind = "box"\ncenter = [0, 0, 0]\nsize = [1, 0, 1]', "shape[0].size", "> 0"),
+        ('kind = "box"\ncenter = [0, 0]\nsize = [1, 1, 1]', "shape[0].center", "3 entries"),
+        ('kind = "sphere"\nradius = 1', "shape[0].kind", "must be one of"),
+        ('kind = "capsule"\na = [0, 0, 0]\nb = [1, 0, 0]\nradius = 1\ncolor = 1', "color", ""),
+        ('kind = "mesh"\nfile = "missing.stl"', "shape[0].file", "no such file"),
+        ('kind = "mesh"\nfile = "bad.stl"', "shape[0].file", "bad.stl: "),
+        ('kind = "mesh"\nfile = "open.obj"', "shape[0].file", "not closed"),
+        ('kind = "mesh"\nfile = "note.txt"', "shape[0].file", ".stl or .obj"),
+    ],
+)
+def test_bad_shapes_are_refused_naming_file_field_and_reason(tmp_path, entry, field, reason):
+    (tmp_path / "bad.stl").write_bytes(b"solid x\nfacet normal 0 0 1\n nonsense\n")
+    (tmp_path / "note.txt").write_text("hello")
+    (tmp_path / "open.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+        "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\n"
+        "f 3 4 8\nf 3 8 7\n"  # a cube without its x = 0 face: open
+    )
+    text = PAPER.read_text().split("[[shape]]")[0]
+    f = tmp_path / "rig.toml"
+    f.write_text(text + "[[shape]]\n" + entry + "\n")
+    with pytest.raises(GeometryError) as exc:
+        Geometry.from_file(f)
+    assert str(f) in str(exc.value) and field in exc.value.field and reason in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("table", "field"),
+    [
+        ("[cable]\ndiameter = -0.001", "cable.diameter"),
+        ("[cable]\ndiameter = [0.001, 0.001]", "cable.diameter"),
+        ("[interference]\njoint_exclusion = -1", "interference.joint_exclusion"),
+        ("[interference]\nclearance = 1", "interference.clearance"),
+        ("[tunnel]\naxis_point = [0, 0, 1]\ndiameter = 0", "tunnel.diameter"),
+        ("[tunnel]\naxis_point = [0, 0, 1]\naxis_direction = [0, 0, 0]\ndiameter = 2",
+         "tunnel.axis_direction"),
+        ("[tunnel]\ncenter = [0, 0, 1]\nsize = [2, -2, 2]", "tunnel.size"),
+    ],
+)  # fmt: skip
+def test_bad_cable_interference_and_tunnel_tables(tmp_path, table, field):
+    text = PAPER.read_text()
+    for name in ("[cable]", "[interference]", "[tunnel]"):
+        head, _, rest = text.partition(name)
+        text = head + rest[rest.index("\n[") :] if name in text else text
+    f = tmp_path / "rig.toml"
+    f.write_text(text + "\n" + table + "\n")
+    with pytest.raises(GeometryError) as exc:
+        Geometry.from_file(f)
+    assert exc.value.field == field
+
+
+def test_shapes_follow_the_reference_point(robot):
+    """with_reference moves the shapes with the joints: the same rig, the same clearances."""
+    g = robot.geometry
+    g2 = g.with_reference(g.attach[0])  # the paper's own origin, the nose joint
+    X = _random_poses(robot, 5, seed=5)
+    X2 = X.copy()
+    X2[:, :3] += np.einsum("nij,j->ni", rot_zyx_np(X[:, 3:]), g.attach[0])
+    c1, c2 = robot.clearances(X), Robot(g2).clearances(X2)
+    assert np.allclose(c1.wire_shape, c2.wire_shape, atol=1e-12)
+    assert np.allclose(c1.shape_wall, c2.shape_wall, atol=1e-12)
+    assert isinstance(g.tunnel, CylinderTunnel)
+
+
+# ------------------------------------------------------------------ smooth CasADi form
+def test_casadi_clearances_equal_numpy_and_their_gradient_matches_fd(robot):
+    cf = robot.clearance_function()
+    X = _random_poses(robot, 4, seed=6)
+    c = robot.clearances(X)
+    g = robot.geometry
+    n, m = g.n_wires, len(g.shapes)
+    ww0 = c.wire_wire[0]
+    lay_pairs = [(i, j) for i in range(n) for j in range(i + 1, n) if np.isfinite(ww0[i, j])]
+    for k in range(len(X)):
+        v = np.asarray(cf.function(X[k])).ravel()
+        assert v.size == len(cf.labels)
+        ww = np.array([c.wire_wire[k, i, j] for i, j in lay_pairs])
+        ws = c.wire_shape[k].T.ravel()  # shape-major, as the function orders them
+        assert np.allclose(v[: len(ww)], ww, atol=1e-12)
+        assert np.allclose(v[len(ww) : len(ww) + n * m], ws, atol=1e-12)
+        assert np.min(v) == pytest.approx(c.minimum[k], abs=1e-12)
+    import casadi as ca
+
+    Xs = ca.SX.sym("X", 6)
+    J = ca.Function("J", [Xs], [ca.jacobian(cf.function(Xs), Xs)])
+    h = 1e-6
+    for k in range(len(X)):
+        Jk = np.asarray(J(X[k]))
+        fd = np.column_stack(
+            [
+                (np.asarray(cf.function(X[k] + h * e)).ravel()
+                 - np.asarray(cf.function(X[k] - h * e)).ravel()) / (2 * h)
+                for e in np.eye(6)
+            ]
+        )  # fmt: skip
+        assert np.all(np.isfinite(Jk))
+        assert np.allclose(Jk, fd, atol=2e-6, rtol=1e-5)

@@ -1,0 +1,396 @@
+"""Clearances of a rig at a pose: wire to wire, wire to model shape, model shape to tunnel wall.
+
+Conventions (``docs/interference.md``), all in metres:
+
+- wire i is the segment from its base joint ``B_i`` to its model joint ``P_i = p + R a_i``, of
+  radius ``d_i / 2`` (``[cable] diameter``);
+- ``wire_wire[i, j]``: distance between the centrelines minus both radii; ``inf`` on the diagonal
+  and for pairs that share a base or a model joint (they touch there by design);
+- ``wire_shape[i, k]``: distance from wire i's centreline to the surface of shape k minus the
+  wire's radius, over the wire without the ``joint_exclusion`` next to its model joint (``inf``
+  when the wire is shorter than that). Negative inside a capsule or box (minus the depth of the
+  deepest point); a mesh's distance is unsigned, so a wire cutting a mesh gives ``-radius``;
+- ``shape_wall[k]``: distance from the farthest point of shape k to the tunnel wall, positive
+  inside (no tunnel: not computed).
+
+The formulas come from :mod:`wdpss_opt.distances`, written once for numpy and CasADi: the numpy
+path (:func:`clearances`) is exact and batched over poses; :func:`clearance_function` builds the
+same elementary clearances as one CasADi Function of the pose (meshes left out: a mesh distance
+is not smooth), smooth wherever the closest points are unique, for the planner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..distances import CASADI, NUMPY, Ops, segment_box, segment_segment, segment_triangles
+from ..errors import InputError
+from ..geometry import Geometry
+from ..rotations import rot_zyx_np, rot_zyx_sym
+from ..shapes import Box, Capsule, Mesh
+
+#: Poses per numpy chunk: bounds the temporaries to a few tens of MB.
+CHUNK = 2048
+#: Joints closer than this are the same joint (m).
+SAME_JOINT = 1e-9
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which elementary clearances a geometry has, and their names (built once per geometry)."""
+
+    pairs: np.ndarray  # (P, 2) wire pairs that share no joint, i < j
+    radius: np.ndarray  # (n,) wire radii
+    wire_names: tuple[str, ...]
+    shape_names: tuple[str, ...]
+    extreme: tuple  # every shape's extreme points (Q, 3), owner (Q,), radius (Q,)
+    extreme_start: np.ndarray  # (m,) first point of each shape in ``extreme``
+
+    @classmethod
+    def of(cls, g: Geometry) -> Layout:
+        n = g.n_wires
+        pairs = [
+            (i, j)
+            for i in range(n)
+            for j in range(i + 1, n)
+            if np.linalg.norm(g.base[i] - g.base[j]) > SAME_JOINT
+            and np.linalg.norm(g.attach[i] - g.attach[j]) > SAME_JOINT
+        ]
+        ext = [s.extreme_points() for s in g.shapes]
+        counts = [len(p) for p, _ in ext]
+        pts = np.concatenate([p for p, _ in ext]) if ext else np.zeros((0, 3))
+        owner = np.repeat(np.arange(len(ext)), counts)
+        rad = np.repeat(np.array([r for _, r in ext], dtype=float), counts)
+        return cls(
+            np.array(pairs, dtype=int).reshape(-1, 2),
+            0.5 * np.asarray(g.cable_diameter, dtype=float),
+            tuple(g.wire_names),
+            tuple(s.name for s in g.shapes),
+            (pts, owner, rad),
+            np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int) if ext else np.zeros(0, int),
+        )
+
+
+@dataclass(frozen=True)
+class Clearances:
+    """Clearances at one pose (arrays without the leading N) or at N poses (leading N).
+
+    Attributes:
+        wire_wire: (N, n, n) symmetric, m; ``inf`` on the diagonal and for joint-sharing pairs.
+        wire_shape: (N, n, m), m (m = number of shapes).
+        shape_wall: (N, m), m, or None without a ``[tunnel]``.
+        minimum: (N,) the smallest of all, m.
+        wire_names, shape_names: labels of the rows and columns.
+    """
+
+    wire_wire: np.ndarray
+    wire_shape: np.ndarray
+    shape_wall: np.ndarray | None
+    minimum: np.ndarray
+    wire_names: tuple[str, ...]
+    shape_names: tuple[str, ...]
+    _which: np.ndarray
+
+    @property
+    def closest(self) -> str | list[str]:
+        """What gives the minimum, e.g. ``"wire 4 (4 left-tail) - shape 'stabilator'"``."""
+        labels = [self._label(int(k)) for k in np.atleast_1d(self._which)]
+        return labels if np.ndim(self._which) else labels[0]
+
+    def at(self, k: int) -> Clearances:
+        """The one-pose result of pose ``k`` of a many-pose result."""
+        return Clearances(
+            self.wire_wire[k],
+            self.wire_shape[k],
+            None if self.shape_wall is None else self.shape_wall[k],
+            self.minimum[k],
+            self.wire_names,
+            self.shape_names,
+            self._which[k],
+        )
+
+    def smallest(self, k: int = 5) -> list[tuple[float, str]]:
+        """The ``k`` smallest finite clearances of a one-pose result, with their labels."""
+        if np.ndim(self.minimum):
+            raise InputError("Clearances.smallest: take one pose first (result.at(k))")
+        flat = [self.wire_wire.ravel(), self.wire_shape.ravel()]
+        flat += [] if self.shape_wall is None else [self.shape_wall]
+        allc = np.concatenate(flat)
+        n = len(self.wire_names)
+        upper = np.zeros(allc.shape, dtype=bool)
+        upper[: n * n] = np.triu(np.ones((n, n), dtype=bool), 1).ravel()
+        upper[n * n :] = True
+        idx = [i for i in np.argsort(allc) if upper[i] and np.isfinite(allc[i])]
+        return [(float(allc[i]), self._label(int(i))) for i in idx[:k]]
+
+    def closest_at(self, idx) -> list[str]:
+        """Labels of what gives the minimum at the poses ``idx`` (many-pose results)."""
+        return [self._label(int(self._which[i])) for i in np.asarray(idx, dtype=int)]
+
+    def _label(self, k: int) -> str:
+        n, m = len(self.wire_names), len(self.shape_names)
+        w = self.wire_names
+        if k < n * n:
+            i, j = divmod(k, n)
+            return f"wire {i + 1} ({w[i]}) - wire {j + 1} ({w[j]})"
+        k -= n * n
+        if k < n * m:
+            i, s = divmod(k, m)
+            return f"wire {i + 1} ({w[i]}) - shape {self.shape_names[s]!r}"
+        k -= n * m
+        return f"shape {self.shape_names[k]!r} - tunnel wall"
+
+    def ok(self, clearance_min: float) -> np.ndarray | bool:
+        """True where every clearance is at least ``clearance_min`` (m)."""
+        return self.minimum >= clearance_min
+
+
+# --------------------------------------------------------------------- the one formula
+def _wire_segments(ops: Ops, p, R, g: Geometry):
+    """Wires in the body frame: base ends and checked ends (joint exclusion removed), lengths.
+
+    ``p`` (3 components), ``R`` (3 x 3 nested components) of the pose; the wire index runs along
+    the components' last axis (numpy) or the column (CasADi).
+    """
+    B, a = g.base, g.attach
+    d = [B[:, k] - p[k] for k in range(3)]
+    base = [R[0][k] * d[0] + R[1][k] * d[1] + R[2][k] * d[2] for k in range(3)]  # R^T (B - p)
+    rel = [base[k] - a[:, k] for k in range(3)]
+    length = ops.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2])
+    scale = g.interference.joint_exclusion / ops.fmax(length, 1e-300)
+    end = tuple(a[:, k] + scale * rel[k] for k in range(3))
+    return tuple(base), end, length
+
+
+def _capsule_clearance(ops: Ops, base, end, cap: dict, wire_radius):
+    """Wire-capsule clearances: centreline to axis distance minus both radii.
+
+    ``cap``: components ``a``, ``b`` and ``radius`` of one capsule (floats) or of several
+    (arrays broadcasting against the wire components), as :func:`_capsule_params` gives them.
+    """
+    d = segment_segment(base, end, cap["a"], cap["b"], ops=ops)
+    return d - cap["radius"] - wire_radius
+
+
+def _box_clearance(ops: Ops, base, end, box: dict, wire_radius):
+    """Wire-box clearances: signed distance of the centreline to the box minus the wire radius
+    (``box``: ``center``, ``rot`` (box axes in the body frame, nested), ``half``)."""
+
+    def local(pt):
+        q = [pt[k] - box["center"][k] for k in range(3)]
+        r = box["rot"]
+        return tuple(r[0][k] * q[0] + r[1][k] * q[1] + r[2][k] * q[2] for k in range(3))
+
+    return segment_box(local(base), local(end), box["half"], ops=ops) - wire_radius
+
+
+def _capsule_params(caps: list[Capsule], axis: bool) -> dict:
+    """Capsule parameters as floats (one capsule, ``axis`` False) or arrays over capsules."""
+    if not axis:
+        (c,) = caps
+        return {"a": tuple(c.a.tolist()), "b": tuple(c.b.tolist()), "radius": c.radius}
+    A, B = np.array([c.a for c in caps]), np.array([c.b for c in caps])
+    return {
+        "a": tuple(A[:, k] for k in range(3)),
+        "b": tuple(B[:, k] for k in range(3)),
+        "radius": np.array([c.radius for c in caps]),
+    }
+
+
+def _box_params(boxes: list[Box], axis: bool) -> dict:
+    """Box parameters as floats (one box, ``axis`` False) or arrays over boxes."""
+    if not axis:
+        (b,) = boxes
+        return {"center": b.center.tolist(), "rot": b.rotation.tolist(), "half": tuple(b.half)}
+    C = np.array([b.center for b in boxes])
+    Rb = np.array([b.rotation for b in boxes])
+    H = np.array([b.half for b in boxes])
+    return {
+        "center": [C[:, k] for k in range(3)],
+        "rot": [[Rb[:, i, j] for j in range(3)] for i in range(3)],
+        "half": tuple(H[:, k] for k in range(3)),
+    }
+
+
+def _fixed(p, R, pts: np.ndarray) -> tuple:
+    """Body-frame points (k, 3) in the fixed frame: p + R pts (components over k)."""
+    return tuple(
+        p[i] + R[i][0] * pts[:, 0] + R[i][1] * pts[:, 1] + R[i][2] * pts[:, 2] for i in range(3)
+    )
+
+
+def _wall(ops: Ops, tunnel, pts) -> Any:
+    """Distance to the wall of points given by components, positive inside."""
+    if tunnel.kind == "cylinder":
+        q = [pts[k] - tunnel.axis_point[k] for k in range(3)]
+        e = tunnel.axis_direction
+        along = q[0] * e[0] + q[1] * e[1] + q[2] * e[2]
+        r2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] - along * along
+        return 0.5 * tunnel.diameter - ops.sqrt(ops.fmax(r2, 0.0))
+    out = None
+    for k in range(3):
+        dk = 0.5 * tunnel.size[k] - ops.fabs(pts[k] - tunnel.center[k])
+        out = dk if out is None else ops.fmin(out, dk)
+    return out
+
+
+_KINDS = {
+    "capsule": (Capsule, _capsule_params, _capsule_clearance),
+    "box": (Box, _box_params, _box_clearance),
+}
+
+
+# --------------------------------------------------------------------- numpy, batched
+def _pose_parts(X: np.ndarray):
+    R = rot_zyx_np(X[:, 3:])
+    p = tuple(X[:, k, None] for k in range(3))
+    Rc = [[R[:, i, j, None] for j in range(3)] for i in range(3)]
+    return p, Rc
+
+
+def _chunk(g: Geometry, lay: Layout, X: np.ndarray) -> dict[str, np.ndarray]:
+    N, n, m = X.shape[0], g.n_wires, len(g.shapes)
+    p, R = _pose_parts(X)
+    ww = np.full((N, n, n), np.inf)
+    if len(lay.pairs):
+        i, j = lay.pairs[:, 0], lay.pairs[:, 1]
+        P = _fixed(p, R, g.attach)  # (N, n) components
+        d = segment_segment(
+            tuple(g.base[i, k] for k in range(3)),
+            tuple(P[k][:, i] for k in range(3)),
+            tuple(g.base[j, k] for k in range(3)),
+            tuple(P[k][:, j] for k in range(3)),
+        )
+        d = d - lay.radius[i] - lay.radius[j]
+        ww[:, i, j] = d
+        ww[:, j, i] = d
+    ws = np.full((N, n, m), np.inf)
+    base, end, length = _wire_segments(NUMPY, p, R, g)
+    short = (length <= g.interference.joint_exclusion)[:, :, None]
+    b3 = tuple(c[:, :, None] for c in base)  # (N, n, 1): broadcast over the shapes of a kind
+    e3 = tuple(c[:, :, None] for c in end)
+    r3 = lay.radius[:, None]
+    for cls, params, fn in _KINDS.values():
+        idx = [k for k, s in enumerate(g.shapes) if isinstance(s, cls)]
+        if idx:
+            c = fn(NUMPY, b3, e3, params([g.shapes[k] for k in idx], True), r3)
+            ws[:, :, idx] = np.where(short, np.inf, c)
+    for k, s in enumerate(g.shapes):
+        if isinstance(s, Mesh):
+            seg0 = np.stack(base, axis=-1).reshape(-1, 3)
+            seg1 = np.stack(end, axis=-1).reshape(-1, 3)
+            c = segment_triangles(seg0, seg1, s.triangles).reshape(N, n) - lay.radius
+            ws[:, :, k] = np.where(short[:, :, 0], np.inf, c)
+    out = {"wire_wire": ww, "wire_shape": ws}
+    if g.tunnel is not None:
+        pts, owner, rad = lay.extreme
+        d = _wall(NUMPY, g.tunnel, _fixed(p, R, pts)) - rad  # (N, points)
+        out["shape_wall"] = np.minimum.reduceat(d, lay.extreme_start, axis=1)
+    return out
+
+
+def clearances(robot_or_geometry, X) -> Clearances:
+    """Exact clearances at one pose ``(6,)`` or many ``(N, 6)`` (see the module docstring)."""
+    from .arrays import real_array
+
+    g = getattr(robot_or_geometry, "geometry", robot_or_geometry)
+    lay = _layout(robot_or_geometry)
+    Xa = real_array("X", X)
+    single = Xa.ndim == 1
+    Xb = np.atleast_2d(Xa)
+    if Xb.ndim != 2 or Xb.shape[1] != 6:
+        raise InputError(f"X: expected shape (6,) or (N, 6), got {Xa.shape}")
+    parts = [_chunk(g, lay, Xb[s : s + CHUNK]) for s in range(0, max(len(Xb), 1), CHUNK)]
+    ww = np.concatenate([c["wire_wire"] for c in parts])
+    ws = np.concatenate([c["wire_shape"] for c in parts])
+    sw = np.concatenate([c["shape_wall"] for c in parts]) if g.tunnel is not None else None
+    N = ww.shape[0]
+    flat = [ww.reshape(N, -1), ws.reshape(N, -1)] + ([sw] if sw is not None else [])
+    allc = np.concatenate(flat, axis=1)
+    if allc.shape[1]:
+        which = np.argmin(allc, axis=1)
+        minimum = allc[np.arange(N), which]
+    else:
+        which, minimum = np.zeros(N, dtype=int), np.full(N, np.inf)
+    if single:
+        ww, ws, minimum, which = ww[0], ws[0], minimum[0], which[0]
+        sw = None if sw is None else sw[0]
+    return Clearances(ww, ws, sw, minimum, lay.wire_names, lay.shape_names, which)
+
+
+def _layout(robot_or_geometry) -> Layout:
+    derived = getattr(robot_or_geometry, "derived", None)
+    g = getattr(robot_or_geometry, "geometry", robot_or_geometry)
+    return derived("clearance_layout", lambda: Layout.of(g)) if derived else Layout.of(g)
+
+
+# --------------------------------------------------------------------- CasADi form
+@dataclass(frozen=True)
+class ClearanceFunction:
+    """``function(X) -> c``: every elementary clearance of the primitives as a column (m), with
+    ``labels[k]`` naming entry k. Entries: joint-free wire pairs, wire x capsule/box, and (with a
+    tunnel) each capsule end / box corner against the wall. Meshes are left out."""
+
+    function: ca.Function
+    labels: tuple[str, ...]
+
+
+def build_clearance_function(g: Geometry) -> ClearanceFunction:
+    """The smooth CasADi clearances of ``g`` (build once per geometry: ``robot.derived``)."""
+    lay = Layout.of(g)
+    X = ca.SX.sym("X", 6)
+    Rs = rot_zyx_sym(X[3:])
+    p = (X[0], X[1], X[2])
+    R = [[Rs[i, j] for j in range(3)] for i in range(3)]
+    terms: list = []
+    labels: list[str] = []
+    w = lay.wire_names
+    if len(lay.pairs):
+        i, j = lay.pairs[:, 0], lay.pairs[:, 1]
+        P = _fixed(p, R, _Columns(g.attach))
+        d = segment_segment(
+            tuple(ca.DM(g.base[i, k]) for k in range(3)),
+            tuple(P[k][i.tolist()] for k in range(3)),
+            tuple(ca.DM(g.base[j, k]) for k in range(3)),
+            tuple(P[k][j.tolist()] for k in range(3)),
+            ops=CASADI,
+        )
+        terms.append(d - ca.DM(lay.radius[i] + lay.radius[j]))
+        labels += [f"wire {i + 1} ({w[i]}) - wire {j + 1} ({w[j]})" for i, j in lay.pairs]
+    base, end, _ = _wire_segments(CASADI, p, R, _ColumnGeometry(g))
+    for s in g.shapes:
+        if isinstance(s, Mesh):
+            continue
+        _, params, fn = _KINDS[s.kind]
+        terms.append(fn(CASADI, base, end, params([s], False), ca.DM(lay.radius)))
+        labels += [f"wire {i + 1} ({w[i]}) - shape {s.name!r}" for i in range(g.n_wires)]
+    if g.tunnel is not None:
+        for s in g.shapes:
+            if isinstance(s, Mesh):
+                continue
+            pts, r = s.extreme_points()
+            terms.append(_wall(CASADI, g.tunnel, _fixed(p, R, _Columns(pts))) - r)
+            labels += [f"shape {s.name!r} point {k + 1} - tunnel wall" for k in range(len(pts))]
+    c = ca.vertcat(*terms) if terms else ca.SX(0, 1)
+    return ClearanceFunction(ca.Function("clearances", [X], [c], ["X"], ["c"]), tuple(labels))
+
+
+class _ColumnGeometry:
+    """The geometry's joints as CasADi columns (so the wire index runs down the column)."""
+
+    def __init__(self, g: Geometry):
+        self.base = _Columns(g.base)
+        self.attach = _Columns(g.attach)
+        self.interference = g.interference
+
+
+class _Columns:
+    def __init__(self, a: np.ndarray):
+        self.a = a
+
+    def __getitem__(self, key):
+        return ca.DM(self.a[key])
