@@ -340,3 +340,109 @@ def test_casadi_clearances_equal_numpy_and_their_gradient_matches_fd(robot):
         )  # fmt: skip
         assert np.all(np.isfinite(Jk))
         assert np.allclose(Jk, fd, atol=2e-6, rtol=1e-5)
+
+
+# ------------------------------------------------------------------ where it is used
+def test_workspace_range_ends_where_two_wires_cross():
+    """A ninth wire is placed so that it passes through the midpoint of wire 3 at yaw +20 deg
+    (and misses it below): the yaw range, with clearances checked, ends there."""
+    from wdpss_opt.workspace import analyse
+
+    g = Geometry.from_file(PAPER)
+    psi = np.deg2rad(20.0)
+    X = g.home.copy()
+    X[5] = psi
+    R = rot_zyx_np(X[3:])
+    mid = 0.5 * (X[:3] + R @ g.attach[2] + g.base[2])  # wire 3 (left-nose) at yaw 20 deg
+    a9 = np.array([0.6, 0.0, 0.3])
+    P9 = X[:3] + R @ a9
+    B9 = P9 + 2.0 * (mid - P9)
+    g9 = dataclasses.replace(
+        g,
+        base=np.vstack([g.base, B9]),
+        attach=np.vstack([g.attach, a9]),
+        actuator_inertia=np.r_[g.actuator_inertia, 5.0],
+        actuator_damping=np.r_[g.actuator_damping, 0.0],
+        tension_min=np.r_[g.tension_min, 1.0],
+        tension_max=np.r_[g.tension_max, 200.0],
+        wire_names=(*g.wire_names, "9 probe"),
+        shapes=(),
+        cable_diameter=np.zeros(9),
+        tunnel=None,
+    )
+    rob = Robot(g9)
+    # independent: the wires' distance at the crossing yaw by sampling is 0, below it positive
+    for deg, lo, hi in ((20.0, 0.0, 2e-3), (16.0, 3e-3, 1.0), (0.0, 2e-2, 1.0)):
+        Xk = g.home.copy()
+        Xk[5] = np.deg2rad(deg)
+        q3 = _wire_points(rob, Xk, 2, 3000, body=False, exclude=0.0)
+        q9 = _wire_points(rob, Xk, 8, 3000, body=False, exclude=0.0)
+        d = np.min(np.linalg.norm(q3[:, None, :] - q9[None, ::10, :], axis=-1))
+        assert lo < d < hi
+    plain = analyse(rob, sweep_points=37, maps=False, progress=False)
+    assert plain.sweeps["yaw"].upper.angle_deg > 25.0  # the tensions alone go further
+    res = analyse(rob, sweep_points=37, maps=False, progress=False, clearance=1e-7, tol_deg=1e-5)
+    end = res.sweeps["yaw"].upper
+    assert end.angle_deg == pytest.approx(20.0, abs=1e-3)
+    assert "interference" in end.reason and "wire 3" in end.reason and "wire 9" in end.reason
+    yaw = res.sweeps["yaw"]
+    assert yaw.interference[np.isclose(yaw.angles_deg, 20.0)].all()  # the crossing grid point
+
+
+def test_planner_keeps_the_clearance_along_the_sweep_or_names_the_pair(tmp_path):
+    """A 38 +/- 10 deg pitch oscillation: unconstrained, wire 1 comes within 4.9 mm of the nose;
+    with limits.clearance_min = 5 mm the plan keeps 5 mm on a dense grid (the model moves)."""
+    from wdpss_opt.planning import diagnose, plan
+    from wdpss_opt.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "problems" / "oscillation_pitch.toml")
+    free = plan(sc.replace({"sweep.mean_deg": 38.0}), intervals=20)
+    t = np.linspace(0.0, free.duration, 2001)
+    c_free = sc.robot.clearances(free.sample(t)[0]).minimum
+    assert c_free.min() < 0.00495
+    assert free.stats["clearance_min"] == pytest.approx(c_free.min(), abs=2e-5)
+    held = plan(sc.replace({"sweep.mean_deg": 38.0, "limits.clearance_min": 0.005}), intervals=20)
+    c_held = sc.robot.clearances(held.sample(t)[0]).minimum
+    assert c_held.min() >= 0.005 - 1e-4
+    assert np.abs(held.X[:, :3] - free.X[:, :3]).max() > 1e-3  # it moved the model to keep clear
+    # the exact check after a solve names the pair and the time when the limit is not met
+    strict = sc.replace({"sweep.mean_deg": 38.0, "limits.clearance_min": 0.0055})
+    with pytest.raises(InfeasibleError, match=r"clearance: wire 1 \(1 bottom-nose\) - shape "
+                       r"'nose tip' is 4\.9\d mm at t = "):  # fmt: skip
+        diagnose.check_clearance(strict, free)
+    # a rest pose that is too close fails before any solve, naming the pair
+    far = load_scenario(ROOT / "problems" / "sweep_paper.toml").replace(
+        {"sweep.start_deg": -50.0, "sweep.end_deg": 50.0, "limits.clearance_min": 0.005}
+    )
+    with pytest.raises(InfeasibleError, match=r"clearance: wire 2 .* 'tail tip' is 4\.23 mm at "
+                       r"pitch -50\.00 deg \(start of the sweep"):  # fmt: skip
+        plan(far, intervals=10)
+
+
+def test_simulator_records_the_clearance_and_the_contacts(robot):
+    """Tracking a pitch ramp from 62 to 74 deg: wire 1 runs into the nose at about 69.6 deg."""
+    from wdpss_opt import sim
+    from wdpss_opt.control import Ramp, make_controller
+
+    ref = Ramp(np.deg2rad(62.0), np.deg2rad(74.0), rate=0.6, ramp=0.3)
+    res = sim.simulate(robot, make_controller("ctc"), ref, rate=250.0, substeps=2)
+    again = robot.clearances(res.X)
+    assert np.array_equal(res.clearance, again.minimum)
+    assert res.clearance_min == pytest.approx(again.minimum.min())
+    assert len(res.contacts) == 1
+    ev = res.contacts[0]
+    assert "wire 1 (1 bottom-nose)" in ev.pair and ev.clearance < 0
+    k = int(np.searchsorted(res.t, ev.time))
+    # independent: brute-force clearance of wire 1 to the shapes just before and at the contact
+    before, at = (_brute(robot, res.X[j], k=3000)["wire_shape"][0].min() for j in (k - 1, k))
+    assert before > -1e-6 and at < 4e-4 and at < before
+    path = tmp_path_factory_npz(res)
+    back = sim.SimResult.load_npz(path)
+    assert np.array_equal(back.clearance, res.clearance) and back.contacts == res.contacts
+
+
+def tmp_path_factory_npz(res):
+    import tempfile
+
+    d = tempfile.mkdtemp(prefix="wdpss_contacts_")
+    return res.save_npz(Path(d) / "run.npz")

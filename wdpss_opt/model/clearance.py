@@ -230,7 +230,7 @@ def _wall(ops: Ops, tunnel, pts) -> Any:
         e = tunnel.axis_direction
         along = q[0] * e[0] + q[1] * e[1] + q[2] * e[2]
         r2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] - along * along
-        return 0.5 * tunnel.diameter - ops.sqrt(ops.fmax(r2, 0.0))
+        return 0.5 * tunnel.diameter - ops.sqrt0(ops.fmax(r2, 0.0))
     out = None
     for k in range(3):
         dk = 0.5 * tunnel.size[k] - ops.fabs(pts[k] - tunnel.center[k])
@@ -337,6 +337,14 @@ class ClearanceFunction:
 
     function: ca.Function
     labels: tuple[str, ...]
+
+    def select(self, rows) -> ClearanceFunction:
+        """The same clearances restricted to ``rows`` (indices into :attr:`labels`)."""
+        rows = [int(i) for i in rows]
+        X = ca.SX.sym("X", 6)
+        c = self.function(X)[rows] if rows else ca.SX(0, 1)
+        fn = ca.Function("clearances", [X], [c], ["X"], ["c"])
+        return ClearanceFunction(fn, tuple(self.labels[i] for i in rows))
 
 
 def build_clearance_function(g: Geometry) -> ClearanceFunction:

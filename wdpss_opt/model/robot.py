@@ -264,12 +264,18 @@ class Robot:
 
         return clearances(self, X)
 
-    def clearance_function(self):
+    def clearance_function(self, rows: tuple[int, ...] | None = None):
         """The smooth CasADi clearances of the primitives (a
-        :class:`~wdpss_opt.model.clearance.ClearanceFunction`), built once."""
+        :class:`~wdpss_opt.model.clearance.ClearanceFunction`), built once; ``rows``: only
+        those entries of the full function, in that order."""
         from .clearance import build_clearance_function
 
-        return self.derived("clearance_function", lambda: build_clearance_function(self.geometry))
+        full = self.derived(
+            ("clearance_function", None), lambda: build_clearance_function(self.geometry)
+        )
+        if rows is None:
+            return full
+        return self.derived(("clearance_function", tuple(rows)), lambda: full.select(rows))
 
     def fk(self, lengths, near=None, **options):
         """Pose from wire lengths; the closed-form branch nearest ``near`` (or numeric).

@@ -75,6 +75,15 @@ def check_request(sc: Scenario, lay: Layout) -> None:
     for a, where in rest_angles(lay):
         X = sc.robot.home.copy()
         X[ax] = a
+        if lim.clearance_min is not None:
+            c = sc.robot.clearances(X)
+            if c.minimum < lim.clearance_min:
+                raise InfeasibleError(
+                    f"clearance: {c.closest} is {1e3 * c.minimum:.2f} mm at {sc.sweep.axis} "
+                    f"{math.degrees(a):.2f} deg ({where}, home position, where the plan is at "
+                    f"rest), below limits.clearance_min {1e3 * lim.clearance_min:g} mm "
+                    f"[{sc.source}]"
+                )
         s = static_margin(sc, X) - lim.tension_margin
         if s < 0:
             raise InfeasibleError(

@@ -158,7 +158,7 @@ class NLP:
         self.nw = self.GI.shape[0]
         neq = 12 * d + 6 * m + 12
         self.neq_loc, self.nt_loc = neq, n * m
-        self.clearance = self.robot.clearance_function() if lay.clearance else None
+        self.clearance = self.robot.clearance_function(lay.clearance) if lay.clearance else None
         nc = len(self.clearance.labels) if self.clearance is not None else 0
         # g is stage-ordered (what fatrop's structure detection needs): interval k owns rows
         # k * nloc + (equalities, tensions, wire speeds, clearances); periodicity rows come last

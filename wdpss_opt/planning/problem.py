@@ -22,7 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..scenario import STEP_MIN, Scenario, ramp_profile
+from ..scenario import AXES, STEP_MIN, Scenario, ramp_profile
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +54,9 @@ class Layout:
     periodic: bool
     effort_kind: str
     aero_data: str | None = None  # aero coefficient file (None: shipped data), when wind is on
-    clearance: bool = False  # clearance rows at every check point (limits.clearance_min set)
+    # rows of the robot's clearance function constrained at every check point (those that can
+    # come near the limit along the sweep, see clearance_rows); () without limits.clearance_min
+    clearance: tuple[int, ...] = ()
 
     @property
     def key(self) -> tuple:
@@ -122,8 +124,36 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
         periodic,
         sc.objective.effort_kind,
         aero,
-        sc.limits.clearance_min is not None,
+        clearance_rows(sc, phases),
     )
+
+
+#: Elementary clearances farther than this (m) above ``clearance_min`` everywhere along the
+#: swept reference at the home position are not rows of the NLP (the exact check after the solve
+#: still covers them): the planner moves the model by millimetres to centimetres off it.
+CLEARANCE_SCREEN = 0.10
+#: Poses per radian of sweep on which the screen evaluates the clearances.
+SCREEN_DENSITY = 60
+
+
+def clearance_rows(sc: Scenario, phases) -> tuple[int, ...]:
+    """Rows of ``robot.clearance_function()`` within CLEARANCE_SCREEN of the limit somewhere on
+    the sweep's angle range (home position, other angles as at home); () without a limit."""
+    cmin = sc.limits.clearance_min
+    if cmin is None:
+        return ()
+    fn = sc.robot.clearance_function()
+    if not fn.labels:
+        return ()
+    lo = min(min(p.start, p.end) for p in phases)
+    hi = max(max(p.start, p.end) for p in phases)
+    if sc.sweep.kind == "oscillation":
+        lo, hi = sc.sweep.angles[0] - sc.sweep.amplitude, sc.sweep.angles[0] + sc.sweep.amplitude
+    k = max(3, int(SCREEN_DENSITY * (hi - lo)) + 1)
+    X = np.tile(sc.robot.home, (k, 1))
+    X[:, AXES[sc.sweep.axis]] = np.linspace(lo, hi, k)
+    c = np.asarray(fn.function.map(k)(X.T))  # (rows, k)
+    return tuple(int(i) for i in np.nonzero(c.min(axis=1) < cmin + CLEARANCE_SCREEN)[0])
 
 
 def rest_angles(lay: Layout) -> list[tuple[float, str]]:
