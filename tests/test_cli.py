@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from conftest import PAPER
 
 from wdpss_opt.cli import main
@@ -30,3 +31,56 @@ def test_bad_file_is_one_line_error(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.startswith("error: ") and "missing key" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_view_prints_the_smallest_clearances_and_writes_the_picture(tmp_path, capsys, robot):
+    out = tmp_path / "rig.png"
+    assert main(["view", str(PAPER), "--attitude", "0", "45", "0", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    X = robot.home.copy()
+    X[4] = np.deg2rad(45.0)
+    expected = robot.clearances(X).smallest(5)
+    printed = [
+        (float(a), b.strip()) for a, b in (ln.split(" mm  ", 1) for ln in text.splitlines()
+                                            if " mm  " in ln)
+    ]  # fmt: skip
+    assert len(printed) == 5
+    for (v, label), (ve, le) in zip(printed, expected, strict=True):
+        assert v == pytest.approx(1e3 * ve, abs=0.006) and label == le
+    assert out.stat().st_size > 10_000 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_workspace_with_clearance_names_the_interfering_pair(capsys):
+    assert main(["workspace", str(PAPER), "--clearance", "--no-maps", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "clearance >= 5 mm" in text
+    assert "interference: wire 1 (1 bottom-nose) - shape 'nose tip'" in text
+
+
+def test_plan_animate_writes_one_frame_per_tenth_of_a_second(tmp_path, capsys):
+    from conftest import PROBLEMS
+    from PIL import Image
+
+    gif = tmp_path / "osc.gif"
+    args = ["plan", str(PROBLEMS / "oscillation_pitch.toml"), "--intervals", "10", "--no-plot"]
+    assert main([*args, "--animate", str(gif), "--quiet"]) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == 11  # 1 s at 10 frames per second, both ends
+    assert main([*args, "--animate", str(tmp_path / "osc.avi")]) == 2  # refused before the solve
+    assert "write a .gif or an .mp4" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--attitude", "0", "nan", "0"],
+        ["--attitude", "0", "200", "0"],
+        ["--position", "0", "0", "1e9"],
+        ["--top", "0"],
+        ["--out", ""],
+    ],
+)
+def test_view_bad_arguments_are_one_line_errors(argv, capsys):
+    assert main(["view", str(PAPER), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1

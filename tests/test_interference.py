@@ -446,3 +446,15 @@ def tmp_path_factory_npz(res):
 
     d = tempfile.mkdtemp(prefix="wdpss_contacts_")
     return res.save_npz(Path(d) / "run.npz")
+
+
+def test_minimum_only_gives_the_same_minimum_and_pair(robot):
+    """The broad phase skips pairs that cannot be the smallest: same values, same labels."""
+    for spread, seed in ((0.4, 7), (1.3, 8)):
+        X = _random_poses(robot, 3000, seed=seed, spread=spread)
+        full, fast = robot.clearances(X), robot.clearances(X, minimum_only=True)
+        assert np.array_equal(full.minimum, fast.minimum)
+        assert full.closest == fast.closest
+        assert fast.wire_wire is None and fast.wire_shape is None
+    one = robot.clearances(robot.home, minimum_only=True)
+    assert one.minimum == robot.clearances(robot.home).minimum

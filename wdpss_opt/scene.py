@@ -28,28 +28,21 @@ _HIT = "red"
 
 
 def _capsule_surface(c: Capsule, p: np.ndarray, R: np.ndarray, n: int = 16):
-    """(x, y, z) grids of a capsule's surface in the fixed frame."""
+    """(x, y, z) grids of a capsule's surface in the fixed frame (a sphere swept a -> b)."""
     axis = c.b - c.a
     L = float(np.linalg.norm(axis))
     e = axis / L if L > 0 else np.array([1.0, 0.0, 0.0])
     u = np.cross(e, [0.0, 0.0, 1.0] if abs(e[2]) < 0.9 else [1.0, 0.0, 0.0])
     u /= np.linalg.norm(u)
     v = np.cross(e, u)
+    th = np.linspace(-np.pi / 2, np.pi / 2, n)  # profile: half circle at a, then at b
+    along = np.where(th < 0, 0.0, L) + c.radius * np.sin(th)
+    rad = c.radius * np.cos(th)
     phi = np.linspace(0, 2 * np.pi, n)
-    th = np.linspace(-np.pi / 2, np.pi / 2, n // 2)
-    # a sphere swept along the axis: lower hemisphere at a, upper at b, a cylinder between
-    s = np.concatenate([np.sin(th[: n // 4]), np.sin(th[n // 4 :])])
-    r = np.concatenate([np.cos(th[: n // 4]), np.cos(th[n // 4 :])])
-    along = np.concatenate([np.zeros(n // 4), np.full(n // 2 - n // 4, L)]) + c.radius * s
-    pts = (
-        c.a[:, None, None]
-        + e[:, None, None] * along[None, :, None]
-        + c.radius
-        * r[None, :, None]
-        * (u[:, None, None] * np.cos(phi) + v[:, None, None] * np.sin(phi))[:, None, :]
-    )
-    w = p[:, None, None] + np.einsum("ij,jab->iab", R, pts)
-    return w[0], w[1], w[2]
+    ring = np.cos(phi)[None, :, None] * u + np.sin(phi)[None, :, None] * v  # (1, n, 3)
+    pts = c.a + along[:, None, None] * e + rad[:, None, None] * ring  # (n, n, 3) body frame
+    w = p + pts @ R.T
+    return w[..., 0], w[..., 1], w[..., 2]
 
 
 def _box_faces(b: Box, p: np.ndarray, R: np.ndarray) -> np.ndarray:

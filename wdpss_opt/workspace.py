@@ -168,7 +168,7 @@ class _Evaluator:
             cond = _cond(A)
             ok = b.ok & np.isfinite(cond)
             if self.clearance is not None:
-                c = self.robot.clearances(Pc).minimum
+                c = self.robot.clearances(Pc, minimum_only=True).minimum
                 clear = c >= self.clearance
                 out["clearance"].append(c)
                 out["interference"].append(ok & ~clear)

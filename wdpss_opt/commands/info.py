@@ -38,6 +38,16 @@ def run(args: argparse.Namespace) -> int:
             f"  {i + 1:>4}  {g.wire_names[i]:<24}  {_fmt(g.base[i])}  {_fmt(g.attach[i])}"
             f"  {lengths[i]:.6f}"
         )
+    if g.shapes or g.tunnel is not None:
+        kinds = {k: sum(1 for s in g.shapes if s.kind == k) for k in ("capsule", "box", "mesh")}
+        shape = ", ".join(f"{v} {k}{'s' if v != 1 else ''}" for k, v in kinds.items() if v)
+        tunnel = "none" if g.tunnel is None else g.tunnel.kind
+        c = robot.clearances(X, minimum_only=True)
+        print(
+            f"  interference: shape {shape or 'none'}; wire diameter "
+            f"{1e3 * g.cable_diameter.max():g} mm; tunnel {tunnel}; smallest clearance at home "
+            f"{1e3 * c.minimum:.2f} mm ({c.closest})"
+        )
     n_instr = {k: f.n_instructions() for k, f in robot.functions.items()}
     print(
         "  model functions (CasADi instructions): "

@@ -49,6 +49,11 @@ class Layout:
     shape_names: tuple[str, ...]
     extreme: tuple  # every shape's extreme points (Q, 3), owner (Q,), radius (Q,)
     extreme_start: np.ndarray  # (m,) first point of each shape in ``extreme``
+    # broad phase: each shape's centre (m, 3), its bounding radius (outer) and a radius whose
+    # ball about the centre is inside the shape (inner; 0 for a mesh: no interior point known)
+    centre: np.ndarray
+    outer: np.ndarray
+    inner: np.ndarray
 
     @classmethod
     def of(cls, g: Geometry) -> Layout:
@@ -72,14 +77,35 @@ class Layout:
             tuple(s.name for s in g.shapes),
             (pts, owner, rad),
             np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int) if ext else np.zeros(0, int),
+            *_spheres(g.shapes),
         )
+
+
+def _spheres(shapes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre, outer and inner radius of every shape (see :class:`Layout`)."""
+    c, outer, inner = [], [], []
+    for s in shapes:
+        if isinstance(s, Capsule):
+            c.append(0.5 * (s.a + s.b))
+            outer.append(0.5 * np.linalg.norm(s.b - s.a) + s.radius)
+            inner.append(s.radius)
+        elif isinstance(s, Box):
+            c.append(s.center)
+            outer.append(float(np.linalg.norm(s.half)))
+            inner.append(float(s.half.min()))
+        else:
+            lo, hi = s.vertices.min(axis=0), s.vertices.max(axis=0)
+            c.append(0.5 * (lo + hi))
+            outer.append(float(np.linalg.norm(s.vertices - 0.5 * (lo + hi), axis=1).max()))
+            inner.append(-np.inf)  # no upper bound from a mesh's centre
+    return np.array(c).reshape(-1, 3), np.array(outer), np.array(inner)
 
 
 @dataclass(frozen=True)
 class Clearances:
     """Clearances at one pose (arrays without the leading N) or at N poses (leading N).
 
-    Attributes:
+    Attributes (the three matrices are None in a ``minimum_only`` result):
         wire_wire: (N, n, n) symmetric, m; ``inf`` on the diagonal and for joint-sharing pairs.
         wire_shape: (N, n, m), m (m = number of shapes).
         shape_wall: (N, m), m, or None without a ``[tunnel]``.
@@ -103,10 +129,14 @@ class Clearances:
 
     def at(self, k: int) -> Clearances:
         """The one-pose result of pose ``k`` of a many-pose result."""
+
+        def pick(a):
+            return None if a is None else a[k]
+
         return Clearances(
-            self.wire_wire[k],
-            self.wire_shape[k],
-            None if self.shape_wall is None else self.shape_wall[k],
+            pick(self.wire_wire),
+            pick(self.wire_shape),
+            pick(self.shape_wall),
             self.minimum[k],
             self.wire_names,
             self.shape_names,
@@ -117,6 +147,8 @@ class Clearances:
         """The ``k`` smallest finite clearances of a one-pose result, with their labels."""
         if np.ndim(self.minimum):
             raise InputError("Clearances.smallest: take one pose first (result.at(k))")
+        if self.wire_wire is None:
+            raise InputError("Clearances.smallest: a minimum_only result has no matrices")
         flat = [self.wire_wire.ravel(), self.wire_shape.ravel()]
         flat += [] if self.shape_wall is None else [self.shape_wall]
         allc = np.concatenate(flat)
@@ -252,9 +284,9 @@ def _pose_parts(X: np.ndarray):
     return p, Rc
 
 
-def _chunk(g: Geometry, lay: Layout, X: np.ndarray) -> dict[str, np.ndarray]:
-    N, n, m = X.shape[0], g.n_wires, len(g.shapes)
-    p, R = _pose_parts(X)
+def _wire_wire(g: Geometry, lay: Layout, p, R) -> np.ndarray:
+    """(N, n, n) wire-wire clearances, inf for joint-sharing pairs and the diagonal."""
+    N, n = p[0].shape[0], g.n_wires
     ww = np.full((N, n, n), np.inf)
     if len(lay.pairs):
         i, j = lay.pairs[:, 0], lay.pairs[:, 1]
@@ -268,6 +300,20 @@ def _chunk(g: Geometry, lay: Layout, X: np.ndarray) -> dict[str, np.ndarray]:
         d = d - lay.radius[i] - lay.radius[j]
         ww[:, i, j] = d
         ww[:, j, i] = d
+    return ww
+
+
+def _shape_wall(g: Geometry, lay: Layout, p, R) -> np.ndarray:
+    """(N, m) distance of each shape's farthest point to the tunnel wall."""
+    pts, _, rad = lay.extreme
+    d = _wall(NUMPY, g.tunnel, _fixed(p, R, pts)) - rad  # (N, points)
+    return np.minimum.reduceat(d, lay.extreme_start, axis=1)
+
+
+def _chunk(g: Geometry, lay: Layout, X: np.ndarray) -> dict[str, np.ndarray]:
+    N, n, m = X.shape[0], g.n_wires, len(g.shapes)
+    p, R = _pose_parts(X)
+    ww = _wire_wire(g, lay, p, R)
     ws = np.full((N, n, m), np.inf)
     base, end, length = _wire_segments(NUMPY, p, R, g)
     short = (length <= g.interference.joint_exclusion)[:, :, None]
@@ -286,15 +332,83 @@ def _chunk(g: Geometry, lay: Layout, X: np.ndarray) -> dict[str, np.ndarray]:
             c = segment_triangles(seg0, seg1, s.triangles).reshape(N, n) - lay.radius
             ws[:, :, k] = np.where(short[:, :, 0], np.inf, c)
     out = {"wire_wire": ww, "wire_shape": ws}
-    if g.tunnel is not None:
-        pts, owner, rad = lay.extreme
-        d = _wall(NUMPY, g.tunnel, _fixed(p, R, pts)) - rad  # (N, points)
-        out["shape_wall"] = np.minimum.reduceat(d, lay.extreme_start, axis=1)
+    if g.tunnel is not None and m:
+        out["shape_wall"] = _shape_wall(g, lay, p, R)
+    elif g.tunnel is not None:
+        out["shape_wall"] = np.zeros((N, 0))
     return out
 
 
-def clearances(robot_or_geometry, X) -> Clearances:
-    """Exact clearances at one pose ``(6,)`` or many ``(N, 6)`` (see the module docstring)."""
+def _point_segment(c, p0, p1) -> np.ndarray:
+    """Distance of body-frame points c (3 components) to the segments p0 -> p1 (components;
+    all broadcast together)."""
+    d = [p1[k] - p0[k] for k in range(3)]
+    w = [c[k] - p0[k] for k in range(3)]
+    dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    t = np.clip((w[0] * d[0] + w[1] * d[1] + w[2] * d[2]) / np.maximum(dd, 1e-300), 0.0, 1.0)
+    e = [w[k] - t * d[k] for k in range(3)]
+    return np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+
+
+def _chunk_minimum(g: Geometry, lay: Layout, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The exact smallest clearance of each pose and its flat index (as in :func:`clearances`).
+
+    Broad phase: wire-shape pairs whose lower bound (distance to the shape's bounding sphere)
+    exceeds an upper bound of the pose's minimum (exact wire-wire and wall values; distance to
+    a ball inside a shape) cannot give the minimum and are not computed exactly.
+    """
+    N, n, m = X.shape[0], g.n_wires, len(g.shapes)
+    p, R = _pose_parts(X)
+    ww = _wire_wire(g, lay, p, R).reshape(N, -1)
+    best_i = np.argmin(ww, axis=1)
+    best = ww[np.arange(N), best_i]
+    if g.tunnel is not None and m:
+        sw = _shape_wall(g, lay, p, R)
+        k = np.argmin(sw, axis=1)
+        v, idx = sw[np.arange(N), k], n * n + n * m + k
+        better = (v < best) | ((v == best) & (idx < best_i))  # ties: the first, as argmin
+        best = np.where(better, v, best)
+        best_i = np.where(better, idx, best_i)
+    if not m:
+        return best, best_i
+    base, end, length = _wire_segments(NUMPY, p, R, g)
+    short = (length <= g.interference.joint_exclusion)[:, :, None]
+    b3 = tuple(c[:, :, None] for c in base)
+    e3 = tuple(c[:, :, None] for c in end)
+    dc = _point_segment(lay.centre.T, b3, e3) - lay.radius[:, None]  # (N, n, m)
+    lb = np.where(short, np.inf, dc - lay.outer)
+    ub = dc - lay.inner
+    bound = np.minimum(best, np.where(short, np.inf, ub).reshape(N, -1).min(axis=1))
+    cand = lb <= bound[:, None, None]
+    V = np.full((N, n, m), np.inf)
+    for k, s in enumerate(g.shapes):
+        rows, wires = np.nonzero(cand[:, :, k])
+        if not rows.size:
+            continue
+        b = tuple(c[rows, wires] for c in base)
+        e = tuple(c[rows, wires] for c in end)
+        r = lay.radius[wires]
+        if isinstance(s, Mesh):
+            V[rows, wires, k] = segment_triangles(np.stack(b, -1), np.stack(e, -1), s.triangles) - r
+        else:
+            _, params, fn = _KINDS[s.kind]
+            V[rows, wires, k] = fn(NUMPY, b, e, params([s], False), r)
+    flat = V.reshape(N, -1)
+    k = np.argmin(flat, axis=1)
+    v, idx = flat[np.arange(N), k], n * n + k
+    better = (v < best) | ((v == best) & (idx < best_i))  # ties: the first, as argmin
+    best = np.where(better, v, best)
+    best_i = np.where(better, idx, best_i)
+    return best, best_i
+
+
+def clearances(robot_or_geometry, X, *, minimum_only: bool = False) -> Clearances:
+    """Exact clearances at one pose ``(6,)`` or many ``(N, 6)`` (see the module docstring).
+
+    ``minimum_only``: only ``minimum`` and ``closest`` (the matrices are None), through a broad
+    phase that skips the wire-shape pairs that cannot give the minimum: the same values,
+    several times faster on the paper rig (``benchmarks/bench_interference.py``).
+    """
     from .arrays import real_array
 
     g = getattr(robot_or_geometry, "geometry", robot_or_geometry)
@@ -304,7 +418,15 @@ def clearances(robot_or_geometry, X) -> Clearances:
     Xb = np.atleast_2d(Xa)
     if Xb.ndim != 2 or Xb.shape[1] != 6:
         raise InputError(f"X: expected shape (6,) or (N, 6), got {Xa.shape}")
-    parts = [_chunk(g, lay, Xb[s : s + CHUNK]) for s in range(0, max(len(Xb), 1), CHUNK)]
+    chunks = range(0, max(len(Xb), 1), CHUNK)
+    if minimum_only:
+        got = [_chunk_minimum(g, lay, Xb[s : s + CHUNK]) for s in chunks]
+        minimum = np.concatenate([v for v, _ in got])
+        which = np.concatenate([i for _, i in got])
+        if single:
+            minimum, which = minimum[0], which[0]
+        return Clearances(None, None, None, minimum, lay.wire_names, lay.shape_names, which)
+    parts = [_chunk(g, lay, Xb[s : s + CHUNK]) for s in chunks]
     ww = np.concatenate([c["wire_wire"] for c in parts])
     ws = np.concatenate([c["wire_shape"] for c in parts])
     sw = np.concatenate([c["shape_wall"] for c in parts]) if g.tunnel is not None else None

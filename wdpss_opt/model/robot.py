@@ -257,12 +257,13 @@ class Robot:
 
     # ------------------------------------------------------------------ forward kinematics
     # ------------------------------------------------------------------ interference
-    def clearances(self, X):
+    def clearances(self, X, *, minimum_only: bool = False):
         """Exact clearances at one pose (6,) or many (N, 6): wire-wire, wire-shape, shape-wall
-        (m, :class:`~wdpss_opt.model.clearance.Clearances`; conventions in that module)."""
+        (m, :class:`~wdpss_opt.model.clearance.Clearances`; conventions in that module).
+        ``minimum_only``: only the smallest and its pair, faster (a broad phase)."""
         from .clearance import clearances
 
-        return clearances(self, X)
+        return clearances(self, X, minimum_only=minimum_only)
 
     def clearance_function(self, rows: tuple[int, ...] | None = None):
         """The smooth CasADi clearances of the primitives (a

@@ -183,7 +183,7 @@ def simulate(
     Kd = K if diverged_at is None else int(round(diverged_at * rate))
     clear, contacts = None, []
     if clearances and Kd:
-        c = plant.clearances(out["X"][:Kd])
+        c = plant.clearances(out["X"][:Kd], minimum_only=True)
         clear = c.minimum
         bad = np.nonzero(clear < 0)[0]
         labels = [""] * Kd
