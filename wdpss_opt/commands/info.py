@@ -39,8 +39,9 @@ def run(args: argparse.Namespace) -> int:
             f"  {lengths[i]:.6f}"
         )
     if g.shapes or g.tunnel is not None:
-        kinds = {k: sum(1 for s in g.shapes if s.kind == k) for k in ("capsule", "box", "mesh")}
-        shape = ", ".join(f"{v} {k}{'s' if v != 1 else ''}" for k, v in kinds.items() if v)
+        plural = {"capsule": "capsules", "box": "boxes", "mesh": "meshes"}
+        kinds = {k: sum(1 for s in g.shapes if s.kind == k) for k in plural}
+        shape = ", ".join(f"{v} {k if v == 1 else plural[k]}" for k, v in kinds.items() if v)
         tunnel = "none" if g.tunnel is None else g.tunnel.kind
         c = robot.clearances(X, minimum_only=True)
         print(
