@@ -36,20 +36,6 @@ COORDINATE_MAX = 1e6
 #: Shortest wire accepted at the home pose (m): below it the wire has no direction.
 WIRE_LENGTH_MIN = 1e-6
 
-_TOP_KEYS = {
-    "name",
-    "gravity",
-    "platform",
-    "actuators",
-    "home",
-    "wires",
-    "description",
-    "allow_repeated_wires",
-    "shape",
-    "cable",
-    "interference",
-    "tunnel",
-}
 _OPTIONAL_TOP_KEYS = {
     "description",
     "allow_repeated_wires",
@@ -58,6 +44,7 @@ _OPTIONAL_TOP_KEYS = {
     "interference",
     "tunnel",
 }
+_TOP_KEYS = {"name", "gravity", "platform", "actuators", "home", "wires"} | _OPTIONAL_TOP_KEYS
 _PLATFORM_KEYS = {"mass", "inertia", "com"}
 _ACTUATOR_KEYS = {"inertia", "damping", "tension_min", "tension_max"}
 _HOME_KEYS = {"position", "attitude_deg"}
