@@ -458,3 +458,13 @@ def test_minimum_only_gives_the_same_minimum_and_pair(robot):
         assert fast.wire_wire is None and fast.wire_shape is None
     one = robot.clearances(robot.home, minimum_only=True)
     assert one.minimum == robot.clearances(robot.home).minimum
+
+
+@pytest.mark.parametrize(
+    "X", [[np.nan] * 6, [0, 0, 1e9, 0, 0, 0], [0, 0, 1, np.inf, 0, 0], np.zeros(5), "abc"]
+)
+def test_bad_poses_are_input_errors(robot, X):
+    from wdpss_opt.errors import InputError
+
+    with pytest.raises(InputError, match=r"^X: "):
+        robot.clearances(X)

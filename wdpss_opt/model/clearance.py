@@ -29,12 +29,14 @@ import numpy as np
 
 from ..distances import CASADI, NUMPY, Ops, segment_box, segment_segment, segment_triangles
 from ..errors import InputError
-from ..geometry import Geometry
+from ..geometry import COORDINATE_MAX, Geometry
 from ..rotations import rot_zyx_np, rot_zyx_sym
 from ..shapes import Box, Capsule, Mesh
 
 #: Poses per numpy chunk: bounds the temporaries to a few tens of MB.
 CHUNK = 2048
+#: Largest angle of a pose (rad) accepted: beyond it cos/sin lose all precision.
+ANGLE_MAX = 1e6
 #: Joints closer than this are the same joint (m).
 SAME_JOINT = 1e-9
 
@@ -418,6 +420,14 @@ def clearances(robot_or_geometry, X, *, minimum_only: bool = False) -> Clearance
     Xb = np.atleast_2d(Xa)
     if Xb.ndim != 2 or Xb.shape[1] != 6:
         raise InputError(f"X: expected shape (6,) or (N, 6), got {Xa.shape}")
+    bad = ~np.all(np.isfinite(Xb), axis=1) | np.any(np.abs(Xb[:, :3]) > COORDINATE_MAX, axis=1)
+    bad |= np.any(np.abs(Xb[:, 3:]) > ANGLE_MAX, axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InputError(
+            f"X: pose {k} {Xb[k].tolist()} is not finite or beyond +/-{COORDINATE_MAX:g} m / "
+            f"+/-{ANGLE_MAX:g} rad"
+        )
     chunks = range(0, max(len(Xb), 1), CHUNK)
     if minimum_only:
         got = [_chunk_minimum(g, lay, Xb[s : s + CHUNK]) for s in chunks]
