@@ -21,6 +21,9 @@ from .model import Robot
 from .rotations import rot_zyx_np
 from .shapes import Box, Capsule, Mesh
 
+#: Resolution of animation frames (dots per inch of a 6 x 5.6 inch frame): a 110-frame GIF of
+#: the paper sweep is about 2 MB.
+DPI = 64
 #: Triangles drawn per mesh at most (a picture, not the interference check).
 MESH_FACES_DRAWN = 4000
 _SHAPE_COLOR = "0.62"
@@ -184,7 +187,7 @@ def animate(
     anim = FuncAnimation(fig, frame, frames=len(poses), interval=1000 / fps)
     writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
     path.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(str(path), writer=writer, dpi=80)
+    anim.save(str(path), writer=writer, dpi=DPI)
     bar(None)
     return path
 
