@@ -222,32 +222,16 @@ def _box_clearance(ops: Ops, base, end, box: dict, wire_radius):
     return segment_box(local(base), local(end), box["half"], ops=ops) - wire_radius
 
 
-def _capsule_params(caps: list[Capsule], axis: bool) -> dict:
-    """Capsule parameters as floats (one capsule, ``axis`` False) or arrays over capsules."""
-    if not axis:
-        (c,) = caps
-        return {"a": tuple(c.a.tolist()), "b": tuple(c.b.tolist()), "radius": c.radius}
-    A, B = np.array([c.a for c in caps]), np.array([c.b for c in caps])
-    return {
-        "a": tuple(A[:, k] for k in range(3)),
-        "b": tuple(B[:, k] for k in range(3)),
-        "radius": np.array([c.radius for c in caps]),
-    }
+def _capsule_params(caps: list[Capsule]) -> dict:
+    """A capsule's parameters as floats."""
+    (c,) = caps
+    return {"a": tuple(c.a.tolist()), "b": tuple(c.b.tolist()), "radius": c.radius}
 
 
-def _box_params(boxes: list[Box], axis: bool) -> dict:
-    """Box parameters as floats (one box, ``axis`` False) or arrays over boxes."""
-    if not axis:
-        (b,) = boxes
-        return {"center": b.center.tolist(), "rot": b.rotation.tolist(), "half": tuple(b.half)}
-    C = np.array([b.center for b in boxes])
-    Rb = np.array([b.rotation for b in boxes])
-    H = np.array([b.half for b in boxes])
-    return {
-        "center": [C[:, k] for k in range(3)],
-        "rot": [[Rb[:, i, j] for j in range(3)] for i in range(3)],
-        "half": tuple(H[:, k] for k in range(3)),
-    }
+def _box_params(boxes: list[Box]) -> dict:
+    """A box's parameters as floats."""
+    (b,) = boxes
+    return {"center": b.center.tolist(), "rot": b.rotation.tolist(), "half": tuple(b.half)}
 
 
 def _fixed(p, R, pts: np.ndarray) -> tuple:
@@ -318,21 +302,18 @@ def _chunk(g: Geometry, lay: Layout, X: np.ndarray) -> dict[str, np.ndarray]:
     ww = _wire_wire(g, lay, p, R)
     ws = np.full((N, n, m), np.inf)
     base, end, length = _wire_segments(NUMPY, p, R, g)
-    short = (length <= g.interference.joint_exclusion)[:, :, None]
-    b3 = tuple(c[:, :, None] for c in base)  # (N, n, 1): broadcast over the shapes of a kind
-    e3 = tuple(c[:, :, None] for c in end)
-    r3 = lay.radius[:, None]
-    for cls, params, fn in _KINDS.values():
-        idx = [k for k, s in enumerate(g.shapes) if isinstance(s, cls)]
-        if idx:
-            c = fn(NUMPY, b3, e3, params([g.shapes[k] for k in idx], True), r3)
-            ws[:, :, idx] = np.where(short, np.inf, c)
+    short = length <= g.interference.joint_exclusion
+    for k, s in enumerate(g.shapes):  # one shape at a time: (N, n) arrays stay in cache
+        if not isinstance(s, Mesh):
+            _, params, fn = _KINDS[s.kind]
+            c = fn(NUMPY, base, end, params([s]), lay.radius)
+            ws[:, :, k] = np.where(short, np.inf, c)
     for k, s in enumerate(g.shapes):
         if isinstance(s, Mesh):
             seg0 = np.stack(base, axis=-1).reshape(-1, 3)
             seg1 = np.stack(end, axis=-1).reshape(-1, 3)
             c = segment_triangles(seg0, seg1, s.triangles).reshape(N, n) - lay.radius
-            ws[:, :, k] = np.where(short[:, :, 0], np.inf, c)
+            ws[:, :, k] = np.where(short, np.inf, c)
     out = {"wire_wire": ww, "wire_shape": ws}
     if g.tunnel is not None and m:
         out["shape_wall"] = _shape_wall(g, lay, p, R)
@@ -394,7 +375,7 @@ def _chunk_minimum(g: Geometry, lay: Layout, X: np.ndarray) -> tuple[np.ndarray,
             V[rows, wires, k] = segment_triangles(np.stack(b, -1), np.stack(e, -1), s.triangles) - r
         else:
             _, params, fn = _KINDS[s.kind]
-            V[rows, wires, k] = fn(NUMPY, b, e, params([s], False), r)
+            V[rows, wires, k] = fn(NUMPY, b, e, params([s]), r)
     flat = V.reshape(N, -1)
     k = np.argmin(flat, axis=1)
     v, idx = flat[np.arange(N), k], n * n + k
@@ -506,7 +487,7 @@ def build_clearance_function(g: Geometry) -> ClearanceFunction:
         if isinstance(s, Mesh):
             continue
         _, params, fn = _KINDS[s.kind]
-        terms.append(fn(CASADI, base, end, params([s], False), ca.DM(lay.radius)))
+        terms.append(fn(CASADI, base, end, params([s]), ca.DM(lay.radius)))
         labels += [f"wire {i + 1} ({w[i]}) - shape {s.name!r}" for i in range(g.n_wires)]
     if g.tunnel is not None:
         for s in g.shapes:
