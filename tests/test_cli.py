@@ -55,6 +55,16 @@ def test_workspace_with_clearance_names_the_interfering_pair(capsys):
     text = capsys.readouterr().out
     assert "clearance >= 5 mm" in text
     assert "interference: wire 1 (1 bottom-nose) - shape 'nose tip'" in text
+    # the pitch range ends where the exact clearance of that pair crosses 5 mm
+    from wdpss_opt import Robot
+
+    robot = Robot.from_file(PAPER)
+    hi = float(text.split("pitch  (")[1].split(",")[1].split(")")[0])
+    X = np.tile(robot.home, (2, 1))
+    X[:, 4] = np.deg2rad([hi - 0.01, hi + 0.01])
+    c = robot.clearances(X).minimum
+    assert c[0] > 0.005 > c[1]
+    assert main(["workspace", str(PAPER), "--clearance", "-1", "--no-maps", "--quiet"]) == 2
 
 
 def test_plan_animate_writes_one_frame_per_tenth_of_a_second(tmp_path, capsys):

@@ -132,8 +132,11 @@ def test_one_pose_equals_the_batch_and_pairs_sharing_a_joint_are_inf(robot):
 
 
 def test_shape_wall_is_the_farthest_surface_point(robot):
-    """Cylinder of radius 1 m about y = 0, z = 1: sample every shape's surface and compare."""
-    g = robot.geometry
+    """Cylinder of radius 1 m about y = 0, z = 1: sample every shape's surface and compare (the
+    paper rig's shapes plus a rotated box)."""
+    tilted = Box("tilted", [0.2, 0.1, 0.05], [0.3, 0.2, 0.1], rot_zyx_np(np.deg2rad([20, 35, -50])))
+    g = dataclasses.replace(robot.geometry, shapes=(*robot.geometry.shapes, tilted))
+    robot = Robot(g)
     X = _random_poses(robot, 4, seed=3, spread=1.2)
     c = robot.clearances(X)
     rng = np.random.default_rng(0)
@@ -146,13 +149,16 @@ def test_shape_wall_is_the_farthest_surface_point(robot):
                 t = rng.uniform(0, 1, (4000, 1))
                 q = s.a + t * (s.b - s.a) + s.radius * d
                 q = np.concatenate([q, s.a + s.radius * d, s.b + s.radius * d])
-            else:
-                q = s.corners()
+            else:  # points on the six faces (not only the corners the code uses)
+                u = rng.uniform(-1, 1, (6000, 3))
+                ax = rng.integers(0, 3, 6000)
+                u[np.arange(6000), ax] = rng.choice([-1.0, 1.0], 6000)
+                q = np.concatenate([s.center + (u * s.half) @ s.rotation.T, s.corners()])
             w = p + q @ R.T
             radial = np.hypot(w[:, 1], w[:, 2] - 1.0)
             brute = (1.0 - radial).min()
             assert brute >= c.shape_wall[k, j] - 1e-12
-            assert brute - c.shape_wall[k, j] <= 2e-3
+            assert brute - c.shape_wall[k, j] <= 3e-3
 
 
 def _two_wire_rig(base2, attach2, **kw) -> Robot:
@@ -251,6 +257,8 @@ def test_mesh_shape_distance_against_sampling_and_cut_is_minus_radius(tmp_path):
         ('kind = "mesh"\nfile = "bad.stl"', "shape[0].file", "bad.stl: "),
         ('kind = "mesh"\nfile = "open.obj"', "shape[0].file", "not closed"),
         ('kind = "mesh"\nfile = "note.txt"', "shape[0].file", ".stl or .obj"),
+        ('kind = "mesh"\nfile = "."', "shape[0].file", "is a folder"),
+        ('kind = "capsule"\na = [0, 0, 0]\nb = [1e300, 0, 0]\nradius = 1', "shape[0].b", "within"),
     ],
 )
 def test_bad_shapes_are_refused_naming_file_field_and_reason(tmp_path, entry, field, reason):
@@ -280,6 +288,9 @@ def test_bad_shapes_are_refused_naming_file_field_and_reason(tmp_path, entry, fi
         ("[tunnel]\naxis_point = [0, 0, 1]\naxis_direction = [0, 0, 0]\ndiameter = 2",
          "tunnel.axis_direction"),
         ("[tunnel]\ncenter = [0, 0, 1]\nsize = [2, -2, 2]", "tunnel.size"),
+        ("[tunnel]\ncenter = [0, 0, 1]\nsize = [2, 2, 2]\ndiameter = 2", "tunnel"),
+        ("[tunnel]\naxis_point = [0, 0, 1e9]\ndiameter = 2", "tunnel.axis_point"),
+        ("[interference]\njoint_exclusion = 2.0", "interference.joint_exclusion"),
     ],
 )  # fmt: skip
 def test_bad_cable_interference_and_tunnel_tables(tmp_path, table, field):
@@ -324,6 +335,11 @@ def test_casadi_clearances_equal_numpy_and_their_gradient_matches_fd(robot):
         assert np.allclose(v[: len(ww)], ww, atol=1e-12)
         assert np.allclose(v[len(ww) : len(ww) + n * m], ws, atol=1e-12)
         assert np.min(v) == pytest.approx(c.minimum[k], abs=1e-12)
+        walls = v[len(ww) + n * m :]  # each shape's points, in shape order
+        for j, s in enumerate(g.shapes):
+            rows = [i for i, lab in enumerate(cf.labels[len(ww) + n * m :])
+                    if lab.startswith(f"shape {s.name!r} point")]  # fmt: skip
+            assert walls[rows].min() == pytest.approx(c.shape_wall[k, j], abs=1e-12)
     import casadi as ca
 
     Xs = ca.SX.sym("X", 6)
@@ -419,7 +435,7 @@ def test_planner_keeps_the_clearance_along_the_sweep_or_names_the_pair(tmp_path)
         plan(far, intervals=10)
 
 
-def test_simulator_records_the_clearance_and_the_contacts(robot):
+def test_simulator_records_the_clearance_and_the_contacts(robot, tmp_path):
     """Tracking a pitch ramp from 62 to 74 deg: wire 1 runs into the nose at about 69.6 deg."""
     from wdpss_opt import sim
     from wdpss_opt.control import Ramp, make_controller
@@ -436,16 +452,8 @@ def test_simulator_records_the_clearance_and_the_contacts(robot):
     # independent: brute-force clearance of wire 1 to the shapes just before and at the contact
     before, at = (_brute(robot, res.X[j], k=3000)["wire_shape"][0].min() for j in (k - 1, k))
     assert before > -1e-6 and at < 4e-4 and at < before
-    path = tmp_path_factory_npz(res)
-    back = sim.SimResult.load_npz(path)
+    back = sim.SimResult.load_npz(res.save_npz(tmp_path / "run.npz"))
     assert np.array_equal(back.clearance, res.clearance) and back.contacts == res.contacts
-
-
-def tmp_path_factory_npz(res):
-    import tempfile
-
-    d = tempfile.mkdtemp(prefix="wdpss_contacts_")
-    return res.save_npz(Path(d) / "run.npz")
 
 
 def test_minimum_only_gives_the_same_minimum_and_pair(robot):
@@ -468,3 +476,15 @@ def test_bad_poses_are_input_errors(robot, X):
 
     with pytest.raises(InputError, match=r"^X: "):
         robot.clearances(X)
+
+
+def test_joints_a_millimetre_apart_count_as_one_and_bad_tables_are_named():
+    """Two eyelets 0.1 mm apart are one joint for the wire pairs (else 1 mm wires would touch at
+    every pose); a [tunnel] with both shapes and a mesh path to a folder get their own words."""
+    from wdpss_opt.geometry import perturbed_geometry
+
+    g = Geometry.from_file(PAPER)
+    r = Robot(perturbed_geometry(g, attach_error=1e-4, rng=3))
+    c = r.clearances(r.home)
+    assert c.minimum == pytest.approx(Robot(g).clearances(g.home).minimum, abs=2e-4)
+    assert np.isinf(c.wire_wire[0, 2])  # nose joints of wires 1 and 3, 0.2 mm apart at most

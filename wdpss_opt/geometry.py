@@ -95,8 +95,15 @@ class Geometry:
     tunnel: Tunnel | None = None
 
     def __post_init__(self) -> None:
-        if self.cable_diameter is None:
-            object.__setattr__(self, "cable_diameter", np.zeros(np.shape(self.base)[0]))
+        n = np.shape(self.base)[0] if np.ndim(self.base) == 2 else 0
+        d = 0.0 if self.cable_diameter is None else self.cable_diameter
+        if np.ndim(d) == 0 and isinstance(d, int | float | np.number):
+            d = np.full(n, float(d))  # one diameter for every wire
+        try:
+            d = frozen(d)
+        except (TypeError, ValueError):
+            pass  # left as given: the validation names it
+        object.__setattr__(self, "cable_diameter", d)
         object.__setattr__(self, "shapes", tuple(self.shapes))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)

@@ -35,8 +35,13 @@ JOINT_EXCLUSION = 0.02
 CLEARANCE_MIN = 0.005
 #: Most triangles a mesh shape may have: distances are exact, so every triangle costs time.
 MESH_FACES_MAX = 20_000
-#: Largest size a shape, a wire diameter or a tunnel may have (m).
+#: Largest size a shape, a wire diameter or a tunnel may have (m); also the largest body-frame
+#: coordinate of a shape.
 SIZE_MAX = 1e3
+#: Largest fixed-frame coordinate of a tunnel (m), as for the rig's joints.
+POSITION_MAX = 1e6
+#: Longest joint exclusion (m): the wires of a wind-tunnel rig are metres long.
+JOINT_EXCLUSION_MAX = 1.0
 
 _KIND_KEYS = {
     "capsule": ({"kind", "name", "a", "b", "radius"}, {"a", "b", "radius"}),
@@ -47,6 +52,14 @@ _TUNNEL_KEYS = {
     "cylinder": ({"kind", "axis_point", "axis_direction", "diameter"}, {"axis_point", "diameter"}),
     "box": ({"kind", "center", "size"}, {"center", "size"}),
 }
+
+
+def _point(f: Fields, field: str, v: np.ndarray, limit: float = SIZE_MAX) -> None:
+    """A finite 3-vector within +/-limit (m)."""
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        f.fail(field, "must be 3 finite numbers (m)")
+    if np.abs(v).max() > limit:
+        f.fail(field, f"coordinates must lie within +/-{limit:g} m, got {v.tolist()}")
 
 
 def _finite_positive(f: Fields, field: str, v: np.ndarray, what: str) -> None:
@@ -77,9 +90,7 @@ class Capsule:
 
     def check(self, f: Fields, where: str) -> None:
         for key in ("a", "b"):
-            v = getattr(self, key)
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                f.fail(f"{where}.{key}", "must be 3 finite numbers (m)")
+            _point(f, f"{where}.{key}", getattr(self, key))
         _finite_positive(f, f"{where}.radius", self.radius, "radius")
 
     def shifted(self, d: np.ndarray) -> Capsule:
@@ -112,8 +123,7 @@ class Box:
         return self.size / 2.0
 
     def check(self, f: Fields, where: str) -> None:
-        if self.center.shape != (3,) or not np.all(np.isfinite(self.center)):
-            f.fail(f"{where}.center", "must be 3 finite numbers (m)")
+        _point(f, f"{where}.center", self.center)
         if self.size.shape != (3,):
             f.fail(f"{where}.size", "must be 3 edge lengths (m)")
         _finite_positive(f, f"{where}.size", self.size, "every edge length")
@@ -228,14 +238,16 @@ class CylinderTunnel:
 
     def __post_init__(self) -> None:
         d = np.asarray(self.axis_direction, dtype=float)
-        n = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
+        big = float(np.abs(d).max()) if d.shape == (3,) and np.all(np.isfinite(d)) else 0.0
+        if big > 0:  # scaled first: no overflow for huge entries
+            d = d / big
+            d = d / np.linalg.norm(d)
         object.__setattr__(self, "axis_point", frozen(self.axis_point))
-        object.__setattr__(self, "axis_direction", frozen(d / n if n > 0 else d))
+        object.__setattr__(self, "axis_direction", frozen(d))
         object.__setattr__(self, "diameter", float(self.diameter))
 
     def check(self, f: Fields) -> None:
-        if self.axis_point.shape != (3,) or not np.all(np.isfinite(self.axis_point)):
-            f.fail("tunnel.axis_point", "must be 3 finite numbers (m)")
+        _point(f, "tunnel.axis_point", self.axis_point, POSITION_MAX)
         d = self.axis_direction
         if d.shape != (3,) or not np.all(np.isfinite(d)) or abs(np.linalg.norm(d) - 1) > 1e-9:
             f.fail("tunnel.axis_direction", "must be a non-zero 3-vector")
@@ -264,8 +276,7 @@ class BoxTunnel:
         object.__setattr__(self, "size", frozen(self.size))
 
     def check(self, f: Fields) -> None:
-        if self.center.shape != (3,) or not np.all(np.isfinite(self.center)):
-            f.fail("tunnel.center", "must be 3 finite numbers (m)")
+        _point(f, "tunnel.center", self.center, POSITION_MAX)
         if self.size.shape != (3,):
             f.fail("tunnel.size", "must be 3 edge lengths (m)")
         _finite_positive(f, "tunnel.size", self.size, "every edge length")
@@ -319,6 +330,8 @@ def _read_mesh(f: Fields, where: str, e: dict, name: str, folder: Path) -> Mesh:
     rel = f.string(f"{where}.file", e["file"])
     scale = f.number(f"{where}.scale", e.get("scale", 1.0), lo=0.0, strict_lo=True)
     path = (folder / rel) if not Path(rel).is_absolute() else Path(rel)
+    if path.is_dir():
+        f.fail(f"{where}.file", f"{path}: is a folder, not a mesh file")
     if not path.is_file():
         f.fail(f"{where}.file", f"{path}: no such file")
     if path.suffix.lower() not in (".stl", ".obj"):
@@ -355,7 +368,7 @@ def read_interference(f: Fields, table: Any) -> Interference:
             "interference.joint_exclusion",
             table.get("joint_exclusion", JOINT_EXCLUSION),
             lo=0.0,
-            hi=SIZE_MAX,
+            hi=JOINT_EXCLUSION_MAX,
         ),
         f.number(
             "interference.clearance_min",
@@ -372,12 +385,14 @@ def read_tunnel(f: Fields, table: Any) -> Tunnel | None:
         return None
     if not isinstance(table, dict):
         f.fail("tunnel", "must be a table")
+    if "diameter" in table and "size" in table:
+        f.fail("tunnel", "give diameter (a round section) or size (a box), not both")
     kind = table.get("kind", "box" if "size" in table else "cylinder")
     kind = f.choice("tunnel.kind", kind, tuple(_TUNNEL_KEYS))
     f.keys("tunnel", table, *_TUNNEL_KEYS[kind])
     if kind == "cylinder":
         d = f.vector("tunnel.axis_direction", table.get("axis_direction", [1.0, 0.0, 0.0]), 3)
-        if not np.linalg.norm(d) > 0:
+        if not np.abs(d).max() > 0:
             f.fail("tunnel.axis_direction", "must be a non-zero 3-vector")
         return CylinderTunnel(
             f.vector("tunnel.axis_point", table["axis_point"], 3),
@@ -393,15 +408,24 @@ def check_interference_data(
     f: Fields, shapes: tuple, diameter: np.ndarray, interference: Interference, tunnel, n: int
 ) -> None:
     """Validation shared by files and geometries built in code."""
+    if not isinstance(interference, Interference):
+        f.fail("interference", f"must be an Interference, got {type(interference).__name__}")
+    if tunnel is not None and not isinstance(tunnel, CylinderTunnel | BoxTunnel):
+        f.fail("tunnel", f"must be a CylinderTunnel, a BoxTunnel or None, got {tunnel!r}")
     for i, s in enumerate(shapes):
         if not isinstance(s, Capsule | Box | Mesh):
             f.fail(f"shape[{i}]", f"must be a Capsule, Box or Mesh, got {type(s).__name__}")
         s.check(f, f"shape[{i}]")
-    if diameter.shape != (n,) or not np.all(np.isfinite(diameter)) or np.any(diameter < 0):
+    if (
+        not isinstance(diameter, np.ndarray)
+        or diameter.shape != (n,)
+        or not np.all(np.isfinite(diameter))
+        or np.any(diameter < 0)
+    ):
         f.fail("cable.diameter", f"needs {n} finite values >= 0 m")
-    for key in ("joint_exclusion", "clearance_min"):
+    for key, hi in (("joint_exclusion", JOINT_EXCLUSION_MAX), ("clearance_min", SIZE_MAX)):
         v = getattr(interference, key)
-        if not (math.isfinite(v) and 0 <= v <= SIZE_MAX):
-            f.fail(f"interference.{key}", f"must be within [0, {SIZE_MAX:g}] m, got {v}")
+        if not (isinstance(v, int | float) and math.isfinite(v) and 0 <= v <= hi):
+            f.fail(f"interference.{key}", f"must be within [0, {hi:g}] m, got {v!r}")
     if tunnel is not None:
         tunnel.check(f)

@@ -199,7 +199,7 @@ def _end_reason(ev: _Evaluator, spec, X_in: np.ndarray, X_out: np.ndarray, angle
     if r_out["interference"] is not None and r_out["interference"][0]:
         c = ev.robot.clearances(X_out)
         return (
-            f"interference: {c.closest} clearance {1e3 * c.minimum:.2f} mm "
+            f"interference: {c.closest} clearance {1e3 * c.minimum:.4f} mm "
             f"< {1e3 * ev.clearance:g} mm beyond it (tensions still feasible)"
         )
     if not np.isfinite(r_out["cond"][0]):

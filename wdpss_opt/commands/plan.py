@@ -67,8 +67,15 @@ def run(args: argparse.Namespace) -> int:
     if plot is not None:
         writable_output("--plot", plot, plot=True)
     if args.animate:
-        if Path(args.animate).suffix.lower() not in (".gif", ".mp4"):
+        import shutil
+
+        suffix = Path(args.animate).suffix.lower()
+        if suffix not in (".gif", ".mp4"):
             raise InputError(f"--animate: {args.animate}: write a .gif or an .mp4")
+        if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+            raise InputError(
+                f"--animate: {args.animate}: MP4 needs ffmpeg on the PATH; write a .gif"
+            )
         writable_output("--animate", args.animate)
     p = plan(
         sc, intervals=args.intervals, solver=args.solver, compile=True if args.compile else None

@@ -40,9 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--t-max", type=float, default=None, help="override the upper tension limit, N")
     p.add_argument(
         "--clearance",
-        type=float,
+        type=_clearance,
         nargs="?",
-        const=-1.0,
+        const="rig",
         default=None,
         metavar="M",
         help="also require every wire-wire, wire-model and model-wall clearance >= M metres "
@@ -51,6 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-maps", action="store_true", help="single-axis sweeps only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def _clearance(value: str) -> float | str:
+    """``--clearance`` value: metres, or "rig" (the option alone) for the geometry's own."""
+    return value if value == "rig" else float(value)
 
 
 def _problem_path(name: str) -> Path:
@@ -80,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         writable_output("--plot", args.plot, plot=True)
     robot = Robot.from_file(_problem_path(args.problem))
     clearance = args.clearance
-    if clearance == -1.0:
+    if clearance == "rig":
         clearance = robot.geometry.interference.clearance_min
     if clearance is not None and not (math.isfinite(clearance) and 0 <= clearance <= 1):
         raise InputError(f"--clearance: must be within 0 .. 1 m, got {clearance}")

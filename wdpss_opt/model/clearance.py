@@ -5,7 +5,8 @@ Conventions (``docs/interference.md``), all in metres:
 - wire i is the segment from its base joint ``B_i`` to its model joint ``P_i = p + R a_i``, of
   radius ``d_i / 2`` (``[cable] diameter``);
 - ``wire_wire[i, j]``: distance between the centrelines minus both radii; ``inf`` on the diagonal
-  and for pairs that share a base or a model joint (they touch there by design);
+  and for pairs that share a base or a model joint (they touch there by design; joints closer
+  than ``joint_exclusion`` count as shared: two eyelets a millimetre apart);
 - ``wire_shape[i, k]``: distance from wire i's centreline to the surface of shape k minus the
   wire's radius, over the wire without the ``joint_exclusion`` next to its model joint (``inf``
   when the wire is shorter than that). Negative inside a capsule or box (minus the depth of the
@@ -37,6 +38,8 @@ from ..shapes import Box, Capsule, Mesh
 CHUNK = 2048
 #: Largest angle of a pose (rad) accepted: beyond it cos/sin lose all precision.
 ANGLE_MAX = 1e6
+#: The CasADi form's value for a wire shorter than the joint exclusion (numpy: inf), m.
+SHORT_WIRE = 1e3
 #: Joints closer than this are the same joint (m).
 SAME_JOINT = 1e-9
 
@@ -60,12 +63,13 @@ class Layout:
     @classmethod
     def of(cls, g: Geometry) -> Layout:
         n = g.n_wires
+        near = max(SAME_JOINT, g.interference.joint_exclusion)
         pairs = [
             (i, j)
             for i in range(n)
             for j in range(i + 1, n)
-            if np.linalg.norm(g.base[i] - g.base[j]) > SAME_JOINT
-            and np.linalg.norm(g.attach[i] - g.attach[j]) > SAME_JOINT
+            if np.linalg.norm(g.base[i] - g.base[j]) > near
+            and np.linalg.norm(g.attach[i] - g.attach[j]) > near
         ]
         ext = [s.extreme_points() for s in g.shapes]
         counts = [len(p) for p, _ in ext]
@@ -131,6 +135,13 @@ class Clearances:
 
     def at(self, k: int) -> Clearances:
         """The one-pose result of pose ``k`` of a many-pose result."""
+        if not np.ndim(self.minimum):
+            raise InputError("Clearances.at: this is already a one-pose result")
+        N = len(self.minimum)
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not -N <= k < N:
+            raise InputError(
+                f"Clearances.at: k must be an integer pose index within [0, {N}), got {k!r}"
+            )
 
         def pick(a):
             return None if a is None else a[k]
@@ -151,6 +162,8 @@ class Clearances:
             raise InputError("Clearances.smallest: take one pose first (result.at(k))")
         if self.wire_wire is None:
             raise InputError("Clearances.smallest: a minimum_only result has no matrices")
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise InputError(f"Clearances.smallest: k must be a whole number >= 1, got {k!r}")
         flat = [self.wire_wire.ravel(), self.wire_shape.ravel()]
         flat += [] if self.shape_wall is None else [self.shape_wall]
         allc = np.concatenate(flat)
@@ -158,7 +171,7 @@ class Clearances:
         upper = np.zeros(allc.shape, dtype=bool)
         upper[: n * n] = np.triu(np.ones((n, n), dtype=bool), 1).ravel()
         upper[n * n :] = True
-        idx = [i for i in np.argsort(allc) if upper[i] and np.isfinite(allc[i])]
+        idx = [i for i in np.argsort(allc, kind="stable") if upper[i] and np.isfinite(allc[i])]
         return [(float(allc[i]), self._label(int(i))) for i in idx[:k]]
 
     def closest_at(self, idx) -> list[str]:
@@ -409,7 +422,17 @@ def clearances(robot_or_geometry, X, *, minimum_only: bool = False) -> Clearance
             f"X: pose {k} {Xb[k].tolist()} is not finite or beyond +/-{COORDINATE_MAX:g} m / "
             f"+/-{ANGLE_MAX:g} rad"
         )
-    chunks = range(0, max(len(Xb), 1), CHUNK)
+    if len(Xb) == 0:
+        n, m = g.n_wires, len(g.shapes)
+        empty = np.zeros(0)
+        if minimum_only:
+            return Clearances(None, None, None, empty, lay.wire_names, lay.shape_names, empty)
+        sw = np.zeros((0, m)) if g.tunnel is not None else None
+        return Clearances(
+            np.zeros((0, n, n)), np.zeros((0, n, m)), sw, empty, lay.wire_names,
+            lay.shape_names, np.zeros(0, dtype=int),
+        )  # fmt: skip
+    chunks = range(0, len(Xb), CHUNK)
     if minimum_only:
         got = [_chunk_minimum(g, lay, Xb[s : s + CHUNK]) for s in chunks]
         minimum = np.concatenate([v for v, _ in got])
@@ -482,12 +505,14 @@ def build_clearance_function(g: Geometry) -> ClearanceFunction:
         )
         terms.append(d - ca.DM(lay.radius[i] + lay.radius[j]))
         labels += [f"wire {i + 1} ({w[i]}) - wire {j + 1} ({w[j]})" for i, j in lay.pairs]
-    base, end, _ = _wire_segments(CASADI, p, R, _ColumnGeometry(g))
+    base, end, length = _wire_segments(CASADI, p, R, _ColumnGeometry(g))
+    checked = length > g.interference.joint_exclusion  # else nothing of the wire is checked
     for s in g.shapes:
         if isinstance(s, Mesh):
             continue
         _, params, fn = _KINDS[s.kind]
-        terms.append(fn(CASADI, base, end, params([s]), ca.DM(lay.radius)))
+        c = fn(CASADI, base, end, params([s]), ca.DM(lay.radius))
+        terms.append(ca.if_else(checked, c, SHORT_WIRE))
         labels += [f"wire {i + 1} ({w[i]}) - shape {s.name!r}" for i in range(g.n_wires)]
     if g.tunnel is not None:
         for s in g.shapes:

@@ -17,7 +17,7 @@ from scipy.optimize import linprog
 from ..errors import InfeasibleError, SolverError
 from ..scenario import AXES, Scenario
 from .nlp import NLP
-from .problem import Layout, rest_angles
+from .problem import CLEARANCE_SCREEN, Layout, rest_angles
 
 _NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -311,7 +311,7 @@ CLEARANCE_SAMPLES = 10
 CLEARANCE_TOL = 1e-4
 
 
-def check_clearance(sc: Scenario, plan) -> None:
+def check_clearance(sc: Scenario, plan, nlp: NLP | None = None) -> None:
     """Exact clearances along the plan on a fine grid (``CLEARANCE_SAMPLES`` per interval,
     meshes included); recorded in ``plan.stats`` (``clearance_min`` m, ``clearance_pair``,
     ``clearance_time`` s). With ``limits.clearance_min`` set, a plan whose clearance falls below
@@ -332,11 +332,23 @@ def check_clearance(sc: Scenario, plan) -> None:
     if cmin is not None and c.minimum[k] < cmin - CLEARANCE_TOL:
         ax = AXES[sc.sweep.axis]
         meshes = [s.name for s in g.shapes if s.kind == "mesh"]
-        why = (
-            "on a mesh shape, which the planner does not constrain (use primitives)"
-            if any(f"shape {m!r}" in c.closest[k] for m in meshes)
-            else "between the collocation nodes; use more intervals"
+        label = c.closest[k]
+        rows = () if nlp is None or nlp.clearance is None else nlp.clearance.labels
+        wall = label.endswith(" - tunnel wall")
+        constrained = any(
+            r.startswith(label.removesuffix(" - tunnel wall") + " point") if wall else r == label
+            for r in rows
         )
+        if any(f"shape {m!r}" in label for m in meshes):
+            why = "on a mesh shape, which the planner does not constrain (use primitives)"
+        elif nlp is not None and not constrained:
+            why = (
+                "on a pair the planner did not constrain (more than "
+                f"{100 * CLEARANCE_SCREEN:g} cm from the limit along the reference at the home "
+                "position, but the plan moved the model close)"
+            )
+        else:
+            why = "between the collocation nodes; use more intervals"
         raise InfeasibleError(
             f"clearance: {c.closest[k]} is {1e3 * c.minimum[k]:.2f} mm at t = {t[k]:.3f} s "
             f"({sc.sweep.axis} {math.degrees(X[k, ax]):.2f} deg), below limits.clearance_min "

@@ -148,7 +148,7 @@ class Planner:
             diagnose.raise_failure(sc, lay, nlp, out, data, stats, viol)
         self.last = {"x": out["x"], "lam_x": out["lam_x"], "lam_g": out["lam_g"], "p": data["p"]}
         plan = _plan(sc, lay, nlp, out, data, stats)
-        diagnose.check_clearance(sc, plan)
+        diagnose.check_clearance(sc, plan, nlp)
         return plan
 
 
