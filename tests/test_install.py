@@ -240,6 +240,21 @@ def _check_example(out: str, work: Path) -> None:
     assert t.min() >= act["tension_min"] - 1e-9 and t.max() <= act["tension_max"] + 1e-9
 
 
+def _check_view(out: str, work: Path) -> None:
+    # pitch 45 deg: the nose wire closest to the nose tip (docs/interference.md: 5.15 mm)
+    assert round(_number(r"smallest clearance ([\d.]+) mm", out), 2) == 5.15
+    assert "wire 1 (1 bottom-nose) - shape 'nose tip'" in out
+    _png(work / "rig.png")
+
+
+def _check_workspace_clearance(out: str, work: Path) -> None:
+    for axis, v in (("roll", 38.4), ("pitch", 45.8), ("yaw", 11.5)):  # README
+        lo = _number(rf"{axis}\s+\((-[\d.]+),", out)
+        hi = _number(rf"{axis}\s+\(-[\d.]+, \+([\d.]+)\)", out)
+        assert (round(lo, 1), round(hi, 1)) == (-v, v), axis
+    assert "interference: wire 1 (1 bottom-nose) - shape 'nose tip'" in out
+
+
 CHECKS = {
     "wdpss-opt plan problems/sweep_paper.toml": _check_plan_sweep,
     "wdpss-opt plan problems/sweep_paper_dwell.toml --out dwell.npz": _check_plan_dwell,
@@ -249,6 +264,10 @@ CHECKS = {
     "--out mpc.npz": _check_track_robust,
     "wdpss-opt codegen problems/wdpss8_paper.toml -o build/wdpss8 --build": _check_codegen,
     'echo "0 0 1 0 0 0  0 0 0 0 0 0" | build/wdpss8/example': _check_example,
+    "wdpss-opt view problems/wdpss8_paper.toml --attitude 0 45 0 --out rig.png": _check_view,
+    "wdpss-opt workspace problems/wdpss8_paper.toml --clearance 0.005 --no-maps": (
+        _check_workspace_clearance
+    ),
 }
 
 
