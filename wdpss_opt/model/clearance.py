@@ -33,6 +33,7 @@ from ..errors import InputError
 from ..geometry import COORDINATE_MAX, Geometry
 from ..rotations import rot_zyx_np, rot_zyx_sym
 from ..shapes import Box, Capsule, Mesh
+from .arrays import real_array
 
 #: Poses per numpy chunk: bounds the temporaries to a few tens of MB.
 CHUNK = 2048
@@ -235,15 +236,13 @@ def _box_clearance(ops: Ops, base, end, box: dict, wire_radius):
     return segment_box(local(base), local(end), box["half"], ops=ops) - wire_radius
 
 
-def _capsule_params(caps: list[Capsule]) -> dict:
+def _capsule_params(c: Capsule) -> dict:
     """A capsule's parameters as floats."""
-    (c,) = caps
     return {"a": tuple(c.a.tolist()), "b": tuple(c.b.tolist()), "radius": c.radius}
 
 
-def _box_params(boxes: list[Box]) -> dict:
+def _box_params(b: Box) -> dict:
     """A box's parameters as floats."""
-    (b,) = boxes
     return {"center": b.center.tolist(), "rot": b.rotation.tolist(), "half": tuple(b.half)}
 
 
@@ -319,14 +318,15 @@ def _chunk(g: Geometry, lay: Layout, X: np.ndarray) -> dict[str, np.ndarray]:
     for k, s in enumerate(g.shapes):  # one shape at a time: (N, n) arrays stay in cache
         if not isinstance(s, Mesh):
             _, params, fn = _KINDS[s.kind]
-            c = fn(NUMPY, base, end, params([s]), lay.radius)
+            c = fn(NUMPY, base, end, params(s), lay.radius)
             ws[:, :, k] = np.where(short, np.inf, c)
-    for k, s in enumerate(g.shapes):
-        if isinstance(s, Mesh):
-            seg0 = np.stack(base, axis=-1).reshape(-1, 3)
-            seg1 = np.stack(end, axis=-1).reshape(-1, 3)
-            c = segment_triangles(seg0, seg1, s.triangles).reshape(N, n) - lay.radius
-            ws[:, :, k] = np.where(short, np.inf, c)
+    meshes = [(k, s) for k, s in enumerate(g.shapes) if isinstance(s, Mesh)]
+    if meshes:
+        seg0 = np.stack(base, axis=-1).reshape(-1, 3)
+        seg1 = np.stack(end, axis=-1).reshape(-1, 3)
+    for k, s in meshes:
+        c = segment_triangles(seg0, seg1, s.triangles).reshape(N, n) - lay.radius
+        ws[:, :, k] = np.where(short, np.inf, c)
     out = {"wire_wire": ww, "wire_shape": ws}
     if g.tunnel is not None and m:
         out["shape_wall"] = _shape_wall(g, lay, p, R)
@@ -388,7 +388,7 @@ def _chunk_minimum(g: Geometry, lay: Layout, X: np.ndarray) -> tuple[np.ndarray,
             V[rows, wires, k] = segment_triangles(np.stack(b, -1), np.stack(e, -1), s.triangles) - r
         else:
             _, params, fn = _KINDS[s.kind]
-            V[rows, wires, k] = fn(NUMPY, b, e, params([s]), r)
+            V[rows, wires, k] = fn(NUMPY, b, e, params(s), r)
     flat = V.reshape(N, -1)
     k = np.argmin(flat, axis=1)
     v, idx = flat[np.arange(N), k], n * n + k
@@ -405,8 +405,6 @@ def clearances(robot_or_geometry, X, *, minimum_only: bool = False) -> Clearance
     phase that skips the wire-shape pairs that cannot give the minimum: the same values,
     several times faster on the paper rig (``benchmarks/bench_interference.py``).
     """
-    from .arrays import real_array
-
     g = getattr(robot_or_geometry, "geometry", robot_or_geometry)
     lay = _layout(robot_or_geometry)
     Xa = real_array("X", X)
@@ -511,7 +509,7 @@ def build_clearance_function(g: Geometry) -> ClearanceFunction:
         if isinstance(s, Mesh):
             continue
         _, params, fn = _KINDS[s.kind]
-        c = fn(CASADI, base, end, params([s]), ca.DM(lay.radius))
+        c = fn(CASADI, base, end, params(s), ca.DM(lay.radius))
         terms.append(ca.if_else(checked, c, SHORT_WIRE))
         labels += [f"wire {i + 1} ({w[i]}) - shape {s.name!r}" for i in range(g.n_wires)]
     if g.tunnel is not None:

@@ -72,11 +72,16 @@ def check_request(sc: Scenario, lay: Layout) -> None:
                 f"outside [limits] attitude_min_deg/attitude_max_deg "
                 f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg of {sc.source}"
             )
-    for a, where in rest_angles(lay):
+    rests = rest_angles(lay)
+    if lim.clearance_min is not None and rests:
+        Xs = np.tile(sc.robot.home, (len(rests), 1))
+        Xs[:, ax] = [a for a, _ in rests]
+        cs = sc.robot.clearances(Xs, minimum_only=True)  # every rest pose in one batch
+    for r, (a, where) in enumerate(rests):
         X = sc.robot.home.copy()
         X[ax] = a
         if lim.clearance_min is not None:
-            c = sc.robot.clearances(X)
+            c = cs.at(r)
             if c.minimum < lim.clearance_min:
                 raise InfeasibleError(
                     f"clearance: {c.closest} is {1e3 * c.minimum:.2f} mm at {sc.sweep.axis} "

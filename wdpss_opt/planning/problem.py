@@ -132,8 +132,9 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
 #: swept reference at the home position are not rows of the NLP (the exact check after the solve
 #: still covers them): the planner moves the model by millimetres to centimetres off it.
 CLEARANCE_SCREEN = 0.10
-#: Poses per radian of sweep on which the screen evaluates the clearances.
-SCREEN_DENSITY = 60
+#: Poses along the swept range on which the screen evaluates the clearances (fixed, so that the
+#: mapped CasADi function is built once per robot, not once per scenario).
+SCREEN_POINTS = 121
 
 
 def clearance_rows(sc: Scenario, phases) -> tuple[int, ...]:
@@ -149,10 +150,12 @@ def clearance_rows(sc: Scenario, phases) -> tuple[int, ...]:
     hi = max(max(p.start, p.end) for p in phases)
     if sc.sweep.kind == "oscillation":
         lo, hi = sc.sweep.angles[0] - sc.sweep.amplitude, sc.sweep.angles[0] + sc.sweep.amplitude
-    k = max(3, int(SCREEN_DENSITY * (hi - lo)) + 1)
-    X = np.tile(sc.robot.home, (k, 1))
-    X[:, AXES[sc.sweep.axis]] = np.linspace(lo, hi, k)
-    c = np.asarray(fn.function.map(k)(X.T))  # (rows, k)
+    X = np.tile(sc.robot.home, (SCREEN_POINTS, 1))
+    X[:, AXES[sc.sweep.axis]] = np.linspace(lo, hi, SCREEN_POINTS)
+    mapped = sc.robot.derived(
+        ("clearance_screen", SCREEN_POINTS), lambda: fn.function.map(SCREEN_POINTS)
+    )
+    c = np.asarray(mapped(X.T))  # (rows, poses)
     return tuple(int(i) for i in np.nonzero(c.min(axis=1) < cmin + CLEARANCE_SCREEN)[0])
 
 
