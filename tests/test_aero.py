@@ -268,7 +268,8 @@ def test_extrapolated_samples_follow_viterna_corrigan(model):
 def test_finite_value_and_jacobian_on_dense_grid(model):
     f = model.casadi_function()
     Xs, Vs = ca.SX.sym("X", 6), ca.SX.sym("V")
-    jac = ca.Function("j", [Xs, Vs], [f(Xs, Vs), ca.jacobian(f(Xs, Vs), Xs)])
+    w_s = f(Xs, ca.SX.zeros(6), Vs)
+    jac = ca.Function("j", [Xs, Vs], [w_s, ca.jacobian(w_s, Xs)])
     al, be = np.meshgrid(np.linspace(-90, 90, 181), np.linspace(-30, 30, 61))
     n = al.size
     for roll in (0.0, 0.7):
@@ -286,7 +287,7 @@ def test_second_derivatives_finite(model):
     f = model.casadi_function()
     Xs = ca.SX.sym("X", 6)
     lam = ca.DM(np.arange(1.0, 7.0))
-    H = ca.Function("h", [Xs], [ca.hessian(ca.dot(lam, f(Xs, V)), Xs)[0]])
+    H = ca.Function("h", [Xs], [ca.hessian(ca.dot(lam, f(Xs, ca.SX.zeros(6), V)), Xs)[0]])
     al, be = np.meshgrid(np.linspace(-90, 90, 61), np.linspace(-30, 30, 13))
     X = np.zeros((6, al.size))
     X[3], X[4], X[5] = 0.3, np.radians(al.ravel()), np.radians(be.ravel())
@@ -297,7 +298,7 @@ def test_second_derivatives_finite(model):
 def test_jacobian_matches_finite_differences(model):
     f = model.casadi_function()
     Xs = ca.SX.sym("X", 6)
-    J = ca.Function("J", [Xs], [ca.jacobian(f(Xs, V), Xs)])
+    J = ca.Function("J", [Xs], [ca.jacobian(f(Xs, ca.SX.zeros(6), V), Xs)])
     rng = np.random.default_rng(5)
     h = 1e-6
     for _ in range(30):
@@ -316,11 +317,11 @@ def test_callable_with_sx_mx_and_map(model):
     ref = model.wrench(X, V)
     for sym in (ca.SX, ca.MX):
         Xs, Vs = sym.sym("X", 6, 7), sym.sym("V", 1, 7)
-        g = ca.Function("g", [Xs, Vs], [f.map(7)(Xs, Vs)])
+        g = ca.Function("g", [Xs, Vs], [f.map(7)(Xs, sym.zeros(6, 7), Vs)])
         np.testing.assert_allclose(np.array(g(X.T, np.full((1, 7), V))).T, ref, atol=1e-12)
         # an MX objective through the function: gradient equals the sum of the jacobians
         x1 = sym.sym("x", 6)
-        grad = ca.Function("gr", [x1], [ca.gradient(ca.sum1(f(x1, V)), x1)])
+        grad = ca.Function("gr", [x1], [ca.gradient(ca.sum1(f(x1, sym.zeros(6), V)), x1)])
         Jfd = np.array(
             [
                 (model.wrench(X[0] + 1e-6 * e, V) - model.wrench(X[0] - 1e-6 * e, V)).sum() / 2e-6
@@ -455,6 +456,6 @@ def test_batched_wrench_reuses_one_map_and_matches_single_poses():
     w1 = m.wrench(X, 28.8)
     w2 = m.wrench(X + 0.0, 28.8)
     np.testing.assert_array_equal(w1, w2)
-    assert list(m._maps) == [5]  # built once for this batch size
+    assert list(m._maps) == [("aero_wrench", 5)]  # built once for this batch size
     for k in range(5):
         np.testing.assert_allclose(w1[k], m.wrench(X[k], 28.8), rtol=1e-13, atol=1e-12)

@@ -65,7 +65,7 @@ def test_tensions_for_a_motion_satisfy_the_dynamics(robot):
     w = loads.extra_wrench(robot, X, Xd, Xdd, wind_speed=20.0)
     r = T.distribute(robot, X, w_ext=w, raise_on_infeasible=True)
     tau = r.tensions - loads.actuator_forces(robot, X, Xd, Xdd)
-    w_aero = loads.aero_wrench(X, 20.0)
+    w_aero = loads.aero_wrench(X, 20.0, Xd=Xd)  # the motion enters the flow and rate terms
     res = robot.residual(X, Xd, Xdd, tau, w_aero)
     np.testing.assert_allclose(res, 0.0, atol=1e-8)
     total = loads.wrench_to_balance(robot, X, Xd, Xdd, wind_speed=20.0)

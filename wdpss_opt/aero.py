@@ -35,7 +35,7 @@ import numpy as np
 
 from .errors import AeroDataError, InputError
 from .fields import Fields, frozen, read_toml
-from .rotations import rot_zyx_np, rot_zyx_sym
+from .rotations import euler_rate_map_sym, rot_zyx_np, rot_zyx_sym
 
 __all__ = ["AeroModel", "default_data_file", "plot_coefficients"]
 
@@ -45,6 +45,12 @@ BODY_TO_AIRCRAFT = np.diag([-1.0, 1.0, -1.0])
 _BETA_LAWS = ("linear", "sine")
 _EXTRAPOLATIONS = ("viterna-corrigan",)
 _COEFFS = ("CL", "CD", "Cm", "CY", "Cl", "Cn")
+#: The rate (damping) derivatives of the optional ``[damping]`` table, per radian of the
+#: non-dimensional rates q c/(2V), alpha_dot c/(2V), p b/(2V), r b/(2V) (aircraft axes).
+DAMPING = ("CLq", "CLalphadot", "Cmq", "Cmalphadot", "Clp", "Clr", "Cnp", "Cnr")
+#: Wind speed (m/s) below which the flow direction is taken as that of a 1 um/s wind: the
+#: wrench is zero there (q = 0) and its derivatives stay finite.
+_V_FLOOR = 1e-6
 # Spacing (deg) of the post-stall samples and of the final B-spline grid.
 _EXTRAP_STEP_DEG = 5.0
 _GRID_STEP_DEG = 1.0
@@ -53,7 +59,10 @@ _MIN_KNOT_GAP_DEG = 0.25
 _TEXT = {"source", "notes"}
 _SCHEMA: dict[str, tuple[set[str], set[str]]] = {
     # section: (required keys, optional keys)
-    "": ({"name", "reference", "air", "longitudinal", "lateral", "extrapolation"}, _TEXT),
+    "": (
+        {"name", "reference", "air", "longitudinal", "lateral", "extrapolation"},
+        _TEXT | {"damping"},
+    ),
     "reference": (
         {"scale", "area_full_m2", "span_full_m", "chord_full_m", "moment_reference_m"},
         _TEXT,
@@ -62,6 +71,7 @@ _SCHEMA: dict[str, tuple[set[str], set[str]]] = {
     "longitudinal": ({"alpha_deg", "CL", "CD", "Cm"}, _TEXT),
     "lateral": ({"beta_deg", "beta_law", "alpha_deg", "CY", "Cl", "Cn"}, _TEXT),
     "extrapolation": ({"method", "cd_max_positive", "cd_max_negative"}, _TEXT),
+    "damping": (set(), {"alpha_deg", *DAMPING} | _TEXT),
 }
 
 
@@ -92,6 +102,10 @@ class AeroModel:
         extrapolation: name of the post-stall method (``"viterna-corrigan"``).
         scale: model scale 1:scale (information; area, span and chord are the model's values).
         source: the file it came from (``"<memory>"`` if built in code).
+        damping_alpha_deg: angles (deg) of the rate-derivative table, or None (no
+            ``[damping]`` table: no rate terms).
+        damping_table: (len(damping_alpha_deg), 8) rate derivatives, columns :data:`DAMPING`
+            (per radian; a single row: constant in alpha), or None.
     """
 
     name: str
@@ -115,6 +129,8 @@ class AeroModel:
     extrapolation: str = "viterna-corrigan"
     scale: float = 1.0
     source: str = "<memory>"
+    damping_alpha_deg: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    damping_table: np.ndarray | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -175,23 +191,82 @@ class AeroModel:
         g = self._beta_factor(beta)
         return ca.vertcat(t[0], t[1], t[2], t[3] * g, t[4] * g, t[5] * g)
 
-    @staticmethod
-    def _angles_sym(att: Any) -> tuple[Any, Any, Any]:
-        R = rot_zyx_sym(att)
-        # direction of the aircraft's velocity relative to the air, aircraft axes:
-        # T R^T (-1, 0, 0) = (R00, -R01, R02)
-        u, v, w = R[0, 0], -R[0, 1], R[0, 2]
-        alpha = ca.atan2(w, u)
-        beta = ca.atan2(v, ca.sqrt(u * u + w * w))
-        return alpha, beta, R
+    @property
+    def has_damping(self) -> bool:
+        """True when the file has a ``[damping]`` table (rate terms in the wrench)."""
+        return self.damping_table is not None
+
+    @cached_property
+    def _damping_interpolant(self) -> ca.Function | None:
+        if self.damping_table is None or self.damping_table.shape[0] == 1:
+            return None
+        grid, values = _build_damping_grid(self)
+        return ca.interpolant("aero_damping_table", "bspline", [grid], values.ravel())
+
+    def _damping_sym(self, alpha: Any) -> Any:
+        """The eight rate derivatives (:data:`DAMPING`) at ``alpha`` (rad), CasADi."""
+        if self._damping_interpolant is None:
+            return ca.DM(self.damping_table[0])
+        a = ca.fmin(ca.fmax(alpha, -math.pi), math.pi)
+        return self._damping_interpolant(a)
+
+    def _flow_sym(self, X: Any, Xd: Any, V: Any) -> dict[str, Any]:
+        """Flow angles and body rates of the pose ``X`` moving at ``Xd`` in a wind ``V``.
+
+        The moment reference point moves at ``v = p_dot + omega x (R r_ref)``; the model's
+        velocity relative to the air is ``v - V e_x`` (fixed frame), ``(u, v, w) = T R^T (v - V
+        e_x)`` in aircraft axes, ``alpha = atan2(w, u)``, ``beta = atan2(v, sqrt(u^2 + w^2))``.
+        The body rates are ``(p, q, r) = T R^T omega`` with ``omega = E(att) att_dot``. The flow
+        angle's rate follows from ``d/dt (u, v, w) = -(p, q, r) x (u, v, w)`` (the air-relative
+        velocity fixed in the fixed frame while the body turns): ``alpha_dot = (u w_dot - w
+        u_dot) / (u^2 + w^2) = q - tan(beta) (p cos(alpha) + r sin(alpha))``. The reference
+        point's own acceleration is left out (``docs/aero.md``).
+        """
+        R = rot_zyx_sym(X[3:6])
+        T = ca.DM(BODY_TO_AIRCRAFT)
+        om = euler_rate_map_sym(X[3:6]) @ Xd[3:6]
+        r = R @ ca.DM(self.moment_reference)
+        v_rel = Xd[0:3] + ca.cross(om, r) - ca.vertcat(ca.fmax(V, _V_FLOOR), 0, 0)
+        uvw = T @ (R.T @ v_rel)
+        pqr = T @ (R.T @ om)
+        u, v, w = uvw[0], uvw[1], uvw[2]
+        duvw = -ca.cross(pqr, uvw)
+        uw2 = u * u + w * w
+        return {
+            "alpha": ca.atan2(w, u),
+            "beta": ca.atan2(v, ca.sqrt(uw2)),
+            "alpha_dot": (u * duvw[2] - w * duvw[0]) / uw2,
+            "p": pqr[0],
+            "q": pqr[1],
+            "r": pqr[2],
+            "R": R,
+        }
+
+    def _rate_increments(self, fl: dict[str, Any], V: Any) -> tuple[Any, Any, Any, Any]:
+        """(dCL, dCm, dCl, dCn) of the rate derivatives at the flow ``fl`` and wind ``V``."""
+        d = self._damping_sym(fl["alpha"])
+        CLq, CLad, Cmq, Cmad, Clp, Clr, Cnp, Cnr = (d[i] for i in range(len(DAMPING)))
+        kc = self.chord / (2 * ca.fmax(V, _V_FLOOR))
+        kb = self.span / (2 * ca.fmax(V, _V_FLOOR))
+        q_hat, ad_hat = kc * fl["q"], kc * fl["alpha_dot"]
+        p_hat, r_hat = kb * fl["p"], kb * fl["r"]
+        return (
+            CLq * q_hat + CLad * ad_hat,
+            Cmq * q_hat + Cmad * ad_hat,
+            Clp * p_hat + Clr * r_hat,
+            Cnp * p_hat + Cnr * r_hat,
+        )
 
     @cached_property
     def _wrench_function(self) -> ca.Function:
-        X = ca.SX.sym("X", 6)
-        V = ca.SX.sym("V")
-        alpha, beta, R = self._angles_sym(X[3:6])
+        X, Xd, V = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6), ca.SX.sym("V")
+        fl = self._flow_sym(X, Xd, V)
+        alpha, beta, R = fl["alpha"], fl["beta"], fl["R"]
         c = self._coefficients_sym(alpha, beta)
         CL, CD, Cm, CY, Cl, Cn = (c[i] for i in range(6))
+        if self.has_damping:
+            dCL, dCm, dCl, dCn = self._rate_increments(fl, V)
+            CL, Cm, Cl, Cn = CL + dCL, Cm + dCm, Cl + dCl, Cn + dCn
         qS = self.dynamic_pressure(V) * self.area
         ca_, sa = ca.cos(alpha), ca.sin(alpha)
         cb, sb = ca.cos(beta), ca.sin(beta)
@@ -208,46 +283,91 @@ class AeroModel:
         F = R @ (T @ F_ac)
         r = R @ ca.DM(self.moment_reference)
         M = R @ (T @ M_ac) + ca.cross(r, F)
-        return ca.Function("aero_wrench", [X, V], [ca.vertcat(F, M)], ["X", "V"], ["w"])
+        return ca.Function("aero_wrench", [X, Xd, V], [ca.vertcat(F, M)], ["X", "Xd", "V"], ["w"])
+
+    @cached_property
+    def _flow_function(self) -> ca.Function:
+        X, Xd, V = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6), ca.SX.sym("V")
+        fl = self._flow_sym(X, Xd, V)
+        keys = ("alpha", "beta", "alpha_dot", "p", "q", "r")
+        out = ca.vertcat(*[fl[k] for k in keys])
+        return ca.Function("aero_flow", [X, Xd, V], [out], ["X", "Xd", "V"], ["flow"])
 
     # ------------------------------------------------------------------ public API
 
     def casadi_function(self) -> ca.Function:
-        """``aero_wrench(X[6], V) -> w[6]``: force then moment about the pose's position, fixed
-        frame, N and N m. Built once per model (an SX function holding a B-spline call node):
-        callable with SX, MX or numbers, differentiable twice, and ``.map(N)``-able."""
+        """``aero_wrench(X[6], Xd[6], V) -> w[6]``: force then moment about the pose's position,
+        fixed frame, N and N m, for the pose ``X`` moving at ``Xd`` (the pose's time
+        derivative: m/s and Z-Y-X Euler-angle rates, rad/s) in a wind of ``V`` m/s along +x.
+        ``Xd`` enters through the flow angles (the reference point's velocity) and the rate
+        derivatives of ``[damping]``; at ``Xd = 0`` it is the static wrench. Built once per
+        model (an SX function holding B-spline call nodes): callable with SX, MX or numbers,
+        differentiable twice, and ``.map(N)``-able."""
         return self._wrench_function
 
     @cached_property
-    def _maps(self) -> dict[int, ca.Function]:
+    def _maps(self) -> dict[tuple[str, int], ca.Function]:
         return {}
 
-    def _mapped(self, n: int) -> ca.Function:
-        """``casadi_function().map(n)``, built once per n (batches reuse it)."""
-        if n not in self._maps:
-            self._maps[n] = self._wrench_function.map(n)
-        return self._maps[n]
+    def _mapped(self, fn: ca.Function, n: int) -> ca.Function:
+        """``fn.map(n)``, built once per function and n (batches reuse it)."""
+        key = (fn.name(), n)
+        if key not in self._maps:
+            self._maps[key] = fn.map(n)
+        return self._maps[key]
 
-    def wrench(self, X: Any, V: Any) -> np.ndarray:
-        """Aerodynamic wrench for one pose (6,) -> (6,) or many (N, 6) -> (N, 6).
-
-        ``V`` (m/s, >= 0) is a scalar or one value per pose.
-        """
+    def _call_batched(self, fn: ca.Function, X: Any, V: Any, Xd: Any) -> tuple[np.ndarray, bool]:
+        """Evaluate ``fn(X, Xd, V)`` for one pose or many: (columns (k, N), single)."""
         Xa = _as_poses(X)
         single = Xa.ndim == 1
         Xa = np.atleast_2d(Xa)
         n = Xa.shape[0]
+        Xda = np.zeros_like(Xa) if Xd is None else np.atleast_2d(_as_poses(Xd, "Xd"))
+        if Xda.shape != Xa.shape:
+            raise InputError(f"Xd must have the shape of X {Xa.shape}, got {Xda.shape}")
         Va = np.asarray(V, dtype=float)
         if Va.ndim > 1 or (Va.ndim == 1 and Va.shape[0] not in (1, n)):
             raise InputError(f"V must be a scalar or have one value per pose ({n}), got {Va.shape}")
         if not np.all(np.isfinite(Va)) or np.any(Va < 0):
             raise InputError("V (wind speed, m/s) must be finite and non-negative")
         if n == 0:
-            return np.zeros((0, 6))
+            return np.zeros((fn.size1_out(0), 0)), single
         Va = np.broadcast_to(Va.reshape(-1), (n,))
-        f = self._wrench_function if n == 1 else self._mapped(n)
-        w = np.array(f(Xa.T, Va.reshape(1, n))).T
-        return w[0] if single else w
+        f = fn if n == 1 else self._mapped(fn, n)
+        return np.array(f(Xa.T, Xda.T, Va.reshape(1, n))), single
+
+    def wrench(self, X: Any, V: Any, Xd: Any = None) -> np.ndarray:
+        """Aerodynamic wrench for one pose (6,) -> (6,) or many (N, 6) -> (N, 6).
+
+        ``V`` (m/s, >= 0) is a scalar or one value per pose; ``Xd`` (like ``X``; default 0: the
+        static wrench) the pose's rate, m/s and Euler-angle rates in rad/s.
+        """
+        w, single = self._call_batched(self._wrench_function, X, V, Xd)
+        return w[:, 0] if single else w.T
+
+    def flow(self, X: Any, V: Any, Xd: Any = None) -> dict[str, Any]:
+        """Flow angles and body rates of one pose (floats) or many (arrays (N,)):
+        ``alpha``, ``beta`` (rad), ``alpha_dot`` (rad/s, the flow angle's rate from the
+        rotation), ``p``, ``q``, ``r`` (rad/s, aircraft axes: roll, pitch nose-up, yaw)."""
+        f, single = self._call_batched(self._flow_function, X, V, Xd)
+        keys = ("alpha", "beta", "alpha_dot", "p", "q", "r")
+        return {k: float(f[i, 0]) if single else f[i].copy() for i, k in enumerate(keys)}
+
+    def damping_derivatives(self, alpha: Any) -> dict[str, np.ndarray]:
+        """The rate derivatives (:data:`DAMPING`, per radian) at ``alpha`` (rad, any shape);
+        all zero without a ``[damping]`` table."""
+        a = np.asarray(alpha, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise InputError("alpha must be finite")
+        if not self.has_damping:
+            return {k: np.zeros(a.shape) for k in DAMPING}
+        flat = a.reshape(1, -1)
+        if self._damping_interpolant is None:
+            vals = np.repeat(self.damping_table[0][:, None], flat.shape[1], axis=1)
+        else:
+            a_c = np.clip(flat, -math.pi, math.pi)
+            vals = np.array(self._damping_interpolant(a_c)).reshape(len(DAMPING), -1)
+        return {k: vals[i].reshape(a.shape) for i, k in enumerate(DAMPING)}
 
     def coefficients(self, alpha: Any, beta: Any = 0.0) -> dict[str, np.ndarray]:
         """Coefficients CL, CD, Cm, CY, Cl, Cn at ``alpha``, ``beta`` (radians, broadcast).
@@ -366,15 +486,33 @@ def _build_grid(model: AeroModel) -> tuple[np.ndarray, np.ndarray]:
     return np.radians(grid), values
 
 
+def _build_damping_grid(model: AeroModel) -> tuple[np.ndarray, np.ndarray]:
+    """B-spline grid (rad, on [-pi, pi]) and the eight rate-derivative columns on it: linear
+    between the table's points (as JSBSim interpolates), held at the end values beyond them,
+    even about +/-90 deg (as the static columns; no rig pose goes beyond). The B-spline through
+    these samples rounds the corners at the table's points over about a degree."""
+    knots = np.asarray(model.damping_alpha_deg, dtype=float)
+    knots = np.concatenate([knots, 180.0 - knots[knots > 0], -180.0 - knots[knots < 0]])
+    knots = np.unique(np.concatenate([knots, [-180.0, 180.0]]))
+    regular = np.arange(-180.0, 180.0 + 0.5 * _GRID_STEP_DEG, _GRID_STEP_DEG)
+    gap = np.min(np.abs(regular[:, None] - knots[None, :]), axis=1)
+    grid = np.unique(np.concatenate([knots, regular[gap > _MIN_KNOT_GAP_DEG]]))
+    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
+    base, _ = _mirror(grid)
+    tab = model.damping_table
+    values = np.stack([np.interp(base, model.damping_alpha_deg, tab[:, j]) for j in range(8)], 1)
+    return np.radians(grid), values
+
+
 # ---------------------------------------------------------------------- validation / parsing
 
 
-def _as_poses(X: Any) -> np.ndarray:
+def _as_poses(X: Any, name: str = "pose") -> np.ndarray:
     Xa = np.asarray(X, dtype=float)
     if Xa.ndim not in (1, 2) or Xa.shape[-1] != 6:
-        raise InputError(f"pose must have shape (6,) or (N, 6), got {Xa.shape}")
+        raise InputError(f"{name} must have shape (6,) or (N, 6), got {Xa.shape}")
     if not np.all(np.isfinite(Xa)):
-        raise InputError("pose contains NaN or inf")
+        raise InputError(f"{name} contains NaN or inf")
     return Xa
 
 
@@ -456,6 +594,7 @@ def _validate(m: AeroModel) -> None:
             )
         if grid[0] <= -90.0 or grid[-1] >= 90.0:
             raise err(grid_attr, "angles must lie strictly between -90 and 90 degrees")
+    _validate_damping(m, err)
     if not (m.alpha_deg[0] < 0.0 < m.alpha_deg[-1]):
         raise err("alpha_deg", "must span alpha = 0 (the extrapolation starts at both ends)")
     for i, side in ((0, "first"), (-1, "last")):
@@ -466,6 +605,30 @@ def _validate(m: AeroModel) -> None:
                 f"normal-force coefficient at the {side} angle is {cn:.3g}: the post-stall Cm "
                 "keeps its centre of pressure and needs |CN| >= 0.05 there (extend the table)",
             )
+
+
+def _validate_damping(m: AeroModel, err: Any) -> None:
+    """The ``[damping]`` arrays: finite, (n, 8), angles increasing within (-90, 90) deg."""
+    tab, alpha = m.damping_table, m.damping_alpha_deg
+    if tab is None:
+        if alpha is not None:
+            raise err("damping.alpha_deg", "given without a damping table")
+        return
+    if tab.ndim != 2 or tab.shape[1] != len(DAMPING) or tab.shape[0] < 1:
+        raise err("damping", f"the table must be (n, {len(DAMPING)}), got {tab.shape}")
+    for j, key in enumerate(DAMPING):
+        if not np.all(np.isfinite(tab[:, j])):
+            raise err(f"damping.{key}", "contains a non-finite number (nan or inf)")
+    if alpha is None:
+        if tab.shape[0] != 1:
+            raise err("damping.alpha_deg", f"missing for a table of {tab.shape[0]} rows")
+        return
+    if alpha.ndim != 1 or alpha.shape[0] != tab.shape[0] or alpha.shape[0] < 2:
+        raise err("damping.alpha_deg", f"needs one angle per table row (>= 2), got {alpha.shape}")
+    if not np.all(np.isfinite(alpha)) or np.any(np.diff(alpha) <= 0):
+        raise err("damping.alpha_deg", "must be finite and strictly increasing")
+    if alpha[0] <= -90.0 or alpha[-1] >= 90.0:
+        raise err("damping.alpha_deg", "angles must lie strictly between -90 and 90 degrees")
 
 
 def _check_section(f: Fields, where: str, table: Any) -> None:
@@ -493,6 +656,7 @@ def _from_dict(data: dict[str, Any], src: str) -> AeroModel:
         if full[key] <= 0:
             reason = "reference area must be positive" if key == "area_full_m2" else "positive"
             f.fail(f"reference.{key}", f"{reason}, got {full[key]:g}")
+    damping_alpha, damping = _read_damping(f, data)
     return AeroModel(
         name=f.string("name", data["name"]),
         area=full["area_full_m2"] / scale**2,
@@ -515,7 +679,42 @@ def _from_dict(data: dict[str, Any], src: str) -> AeroModel:
         extrapolation=f.string("extrapolation.method", ext["method"]),
         scale=scale,
         source=src,
+        damping_alpha_deg=damping_alpha,
+        damping_table=damping,
     )
+
+
+def _read_damping(f: Fields, data: dict[str, Any]) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``[damping]``: (angles in deg or None, (n, 8) derivatives) or (None, None) if absent.
+
+    Each derivative is one number (constant in alpha) or a list, one value per
+    ``damping.alpha_deg``; derivatives not given are 0.
+    """
+    if "damping" not in data:
+        return None, None
+    tab = data["damping"]
+    _check_section(f, "damping", tab)
+    given = [k for k in DAMPING if k in tab]
+    if not given:
+        f.fail("damping", f"names no rate derivative; valid: {', '.join(DAMPING)}")
+    lists = [k for k in given if isinstance(tab[k], list)]
+    alpha = f.vector("damping.alpha_deg", tab["alpha_deg"]) if "alpha_deg" in tab else None
+    if lists and alpha is None:
+        f.fail(f"damping.{lists[0]}", "is a table: give damping.alpha_deg, its angles")
+    n = len(alpha) if lists else 1
+    table = np.zeros((n, len(DAMPING)))
+    for j, key in enumerate(DAMPING):
+        if key not in tab:
+            continue
+        field = f"damping.{key}"
+        if isinstance(tab[key], list):
+            col = f.vector(field, tab[key])
+            if len(col) != n:
+                f.fail(field, f"has {len(col)} values but damping.alpha_deg has {n}")
+            table[:, j] = col
+        else:
+            table[:, j] = f.number(field, tab[key])
+    return (alpha if lists else None), table
 
 
 # ---------------------------------------------------------------------- plot

@@ -5,7 +5,8 @@ Convention (``docs/model.md``): the wires put ``A t`` on the model and statics r
 about the model's reference point), fixed frame, N and N m.
 
 * ``w_grav(X)``: ``(m g, (R com) x m g)`` from the model (centre-of-mass offset included).
-* ``w_aero(X, V)``: :meth:`wdpss_opt.aero.AeroModel.wrench` (wind along +x at ``V`` m/s).
+* ``w_aero(X, Xd, V)``: :meth:`wdpss_opt.aero.AeroModel.wrench` (wind along +x at ``V`` m/s;
+  the pose rate ``Xd`` enters the flow angles and the rate derivatives).
 * ``w_inertial(X, Xd, Xdd) = -[m a_c; I_O w_dot + w x I_O w + m c x a_O]``: minus the rate of
   momentum the motion needs, from :meth:`Robot.inverse_dynamics`, whose ``w_wires`` is the wrench
   the wires must produce with every other load zero: ``w_wires = -(w_grav + w_inertial)``.
@@ -83,16 +84,21 @@ def default_aero():
     return AeroModel.from_file(None)
 
 
-def aero_wrench(X, wind_speed: float | np.ndarray, aero=None) -> np.ndarray:
+def aero_wrench(X, wind_speed: float | np.ndarray, aero=None, Xd=None) -> np.ndarray:
     """Aerodynamic wrench (6,) or (N, 6) at wind speed ``wind_speed`` (m/s, >= 0).
 
-    ``aero``: an :class:`~wdpss_opt.aero.AeroModel` (default: the shipped F-15 model).
+    ``aero``: an :class:`~wdpss_opt.aero.AeroModel` (default: the shipped F-15 model);
+    ``Xd``: the pose rate like ``X`` (m/s, Euler-angle rates in rad/s; default: at rest).
     """
     X = real_array("X", X)
     if X.shape[-1:] != (6,) or X.ndim not in (1, 2):
         raise InputError(f"X: expected a pose (6,) or poses (N, 6), got shape {X.shape}")
     if not np.all(np.abs(X) <= 1e150):
         raise InputError("X: contains NaN, inf or entries above 1e150 in magnitude")
+    if Xd is not None:
+        Xd = real_array("Xd", Xd)
+        if Xd.shape != X.shape or not np.all(np.abs(Xd) <= 1e150):
+            raise InputError(f"Xd: expected finite rates of the shape of X {X.shape}")
     V = real_array("wind_speed", wind_speed)
     if V.ndim > 1 or (V.ndim == 1 and V.shape[0] not in (1, len(X) if X.ndim == 2 else 1)):
         raise InputError(f"wind_speed: expected a scalar or one per pose, got shape {V.shape}")
@@ -103,7 +109,7 @@ def aero_wrench(X, wind_speed: float | np.ndarray, aero=None) -> np.ndarray:
     if np.all(V == 0):
         return np.zeros(X.shape)
     model = default_aero() if aero is None else aero
-    w = np.asarray(model.wrench(X, V), dtype=float)
+    w = np.asarray(model.wrench(X, V, Xd), dtype=float)
     if not np.all(np.isfinite(w)):
         raise InputError("aero wrench: not finite at these poses and wind speeds")
     return w
@@ -113,7 +119,7 @@ def extra_wrench(robot, X, Xd=None, Xdd=None, wind_speed: float = 0.0, aero=None
     """``w_aero + w_inertial``: the ``w_ext`` argument of :func:`wdpss_opt.tension.distribute`
     (which adds gravity itself)."""
     X, Xd, Xdd = _state(robot, X, Xd, Xdd)
-    w = aero_wrench(X, wind_speed, aero)
+    w = aero_wrench(X, wind_speed, aero, Xd)
     if np.any(Xd) or np.any(Xdd):
         w = w + inertial_wrench(robot, X, Xd, Xdd)
     return w

@@ -9,12 +9,14 @@ sees a model and a measurement and never imports the simulator. Both meet here:
   Euler angles) and its rate ``Xd``; ``tau`` (N, one per wire) reels the wire in
   (``M l_ddot + B l_dot = t - tau``).
 * :class:`Reference` (protocol): ``duration`` (s) and ``sample(t) -> (X, Xd, Xdd, tau or None)``.
-* :data:`Load`: ``load(t, X) -> (6,)``, an external wrench (N, N m; fixed frame, about the
-  reference point), e.g. the aero model's at the tunnel speed.
+* :data:`Load`: ``load(t, X, Xd) -> (6,)``, an external wrench (N, N m; fixed frame, about the
+  reference point) at time ``t`` for the pose ``X`` moving at ``Xd`` (Euler-angle rates), e.g.
+  the aero model's at the tunnel speed; :func:`as_load` adapts a two-argument ``load(t, X)``.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any, Protocol
@@ -24,10 +26,33 @@ import numpy as np
 if TYPE_CHECKING:
     from .model import Robot
 
-__all__ = ["ControllerStatus", "Controller", "Reference", "Load"]
+__all__ = ["ControllerStatus", "Controller", "Reference", "Load", "as_load"]
 
-#: An external load: ``load(t, X) -> (6,)`` wrench (fixed frame, about the reference point).
-Load = Callable[[float, np.ndarray], np.ndarray]
+#: An external load: ``load(t, X, Xd) -> (6,)`` wrench (fixed frame, about the reference point).
+Load = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+
+
+def as_load(load: Callable[..., np.ndarray] | None) -> Load | None:
+    """``load`` as a three-argument :data:`Load`: a callable taking exactly two positional
+    arguments ``(t, X)`` (the form before rate-dependent loads) is wrapped to ignore ``Xd``;
+    anything else is returned as it is (None stays None)."""
+    if load is None:
+        return None
+    try:
+        params = inspect.signature(load).parameters.values()
+    except (TypeError, ValueError):  # builtins without a signature: take them as they are
+        return load
+    kinds = [p.kind for p in params]
+    if inspect.Parameter.VAR_POSITIONAL in kinds:
+        return load
+    positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    if sum(k in positional for k in kinds) == 2:
+
+        def load3(t: float, X: np.ndarray, Xd: np.ndarray, _f=load) -> np.ndarray:
+            return _f(t, X)
+
+        return load3
+    return load
 
 
 class ControllerStatus(StrEnum):

@@ -13,9 +13,10 @@ non-finite measurement gives ``BAD_MEASUREMENT`` (and a NaN command), a non-fini
 limit) ``TRACKING_LOST``, even when its solver succeeded.
 
 ``tau`` (N, one per wire) reels the wire in: ``M l_ddot + B l_dot = t - tau``
-(``docs/model.md``). The load is ``load(t, X) -> (6,)``, the external wrench (fixed frame, about
-the reference point) the controller believes acts besides gravity, e.g. the aero model's at the
-tunnel speed. Controllers see a model and a measurement; they never import the simulator.
+(``docs/model.md``). The load is ``load(t, X, Xd) -> (6,)``, the external wrench (fixed frame,
+about the reference point) the controller believes acts besides gravity at the pose ``X``
+moving at ``Xd``, e.g. the aero model's at the tunnel speed. Controllers see a model and a
+measurement; they never import the simulator.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from ..rotations import (
     so3_log_np,
     so3_log_sym,
 )
-from ..signals import ControllerStatus
+from ..signals import ControllerStatus, as_load
 
 __all__ = [
     "DEFAULT_ERROR_LIMIT",
@@ -154,7 +155,8 @@ class Controller:
             raise InputError(
                 f"{self.name}.reset: error_limit must be (m, rad) > 0, got {self.error_limit!r}"
             )
-        self.model, self.reference, self.dt, self.load = model, reference, float(dt), load
+        self.model, self.reference, self.dt = model, reference, float(dt)
+        self.load = as_load(load)
         self.set_status(ControllerStatus.OK)
         self._setup()
 
@@ -165,8 +167,11 @@ class Controller:
     def _setup(self) -> None:  # pragma: no cover - overridden
         pass
 
-    def _load(self, t: float, X: np.ndarray) -> np.ndarray:
-        return np.zeros(6) if self.load is None else np.asarray(self.load(t, X), dtype=float)
+    def _load(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+        """The believed external wrench at ``t`` for the pose ``X`` moving at ``Xd``."""
+        if self.load is None:
+            return np.zeros(6)
+        return np.asarray(self.load(t, X, Xd), dtype=float)
 
     def step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         if self.model is None:

@@ -84,7 +84,9 @@ class ComputedTorque(Controller):
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         Xr, Xdr, Xddr, _ = self.reference.sample(t)
         self._x_ref = Xr
-        w_wires, f_act, Af = self._terms(X, Xd, Xr, Xdr, Xddr, self._load(t, X), self.Kp, self.Kv)
+        w_wires, f_act, Af = self._terms(
+            X, Xd, Xr, Xdr, Xddr, self._load(t, X, Xd), self.Kp, self.Kv
+        )
         tens, ok, msg = self._dist.solve(X, w_wires, Af.reshape(6, self._n, order="F"))
         self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE, msg)
         return tens - f_act
@@ -98,7 +100,7 @@ def reference_actuation(
     if tau is not None:
         return np.asarray(tau, dtype=float), True
     R, nu_r, nud_r = twist_reference(Xr, Xdr, Xddr)
-    w_load = np.zeros(6) if load is None else np.asarray(load(t, Xr), dtype=float)
+    w_load = np.zeros(6) if load is None else np.asarray(load(t, Xr, Xdr), dtype=float)
     w_wires, f_act = inv(Xr[:3], R.T.ravel(), nu_r[:3], nu_r[3:], nud_r, w_load)
     A = A_fn(Xr)[0].reshape(6, model.n_wires, order="F")
     tens, ok, _ = dist.solve(Xr, w_wires.copy(), A)
@@ -124,7 +126,7 @@ def reference_actuation_many(
     K = times.size
     W = np.zeros((K, 6))
     if load is not None:
-        W = np.array([load(t, x) for t, x in zip(times, Xr, strict=True)])
+        W = np.array([load(t, x, xd) for t, x, xd in zip(times, Xr, Xdr, strict=True)])
     fn = law_functions(model)["ref_inverse"].map(K, "serial")
     w_wires, f_act, Af = (np.asarray(o.full()) for o in fn(Xr.T, Xdr.T, Xddr.T, W.T))
     n = model.n_wires

@@ -368,7 +368,7 @@ class MPC(Controller):
             m, ref, np.minimum(tk + 0.5 * dt, ref.duration), self.load, margin=self.margin
         )
         self.reference_infeasible = int(np.sum(~ok))
-        W = np.array([self._load(float(t), x) for t, x in zip(tk, Xr, strict=True)])
+        W = np.array([self._load(float(t), x, xd) for t, x, xd in zip(tk, Xr, Xdr, strict=True)])
         n = self.n
         f_all, t_all = (
             np.asarray(o.full()).T
@@ -532,7 +532,7 @@ class MPC(Controller):
         j = min(int(round(t / self.dt)), self._Xr.shape[0] - self.H - 1)
         self._x_ref = self._Xr[j]
         dx0 = np.r_[wrap_angles_pose(X - self._Xr[j]), Xd - self._Xdr[j]]
-        f0, t0 = (a.copy() for a in self._eval(X, Xd, self._U[j], self._load(t, X)))
+        f0, t0 = (a.copy() for a in self._eval(X, Xd, self._U[j], self._load(t, X, Xd)))
         refresh = self._j_matrix is None or not (0 <= j - self._j_matrix < self.lin_every)
         if refresh:
             # Jacobians change every lin_every periods: refresh the matrix (and OSQP's
@@ -587,7 +587,7 @@ class MPC(Controller):
 
     def _project(self, X, Xd, j, t, du, t0) -> tuple[np.ndarray, bool]:
         """Nearest du with t_min <= t(X, Xd, u_ref + du) <= t_max (tension is affine in tau)."""
-        w = self._load(t, X)
+        w = self._load(t, X, Xd)
         t_c = self._eval(X, Xd, self._U[j] + du, w)[1]
         if np.all(t_c >= self._lo - 1e-9) and np.all(t_c <= self._hi + 1e-9):
             return du, True

@@ -243,7 +243,7 @@ class PaperPD(Controller):
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         Xr, Xdr, _, _ = self.reference.sample(t)
         self._x_ref = Xr
-        tau0, t_pred, JTf = self._fn(X, Xd, Xr, Xdr, self._load(t, X))
+        tau0, t_pred, JTf = self._fn(X, Xd, Xr, Xdr, self._load(t, X, Xd))
         JT = JTf.reshape(6, self._n, order="F")
         _, _, Vt = np.linalg.svd(JT)
         N = Vt[6:].T

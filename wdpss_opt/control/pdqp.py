@@ -60,7 +60,7 @@ class PDQP(Controller):
         Xr, Xdr, Xddr, _ = self.reference.sample(t)
         self._x_ref = Xr
         e, edot, _, Af, wg = self._terms(X, Xd, Xr, Xdr, Xddr)
-        w = self.Kp @ e + self.Kv @ edot - wg - self._load(t, X)
+        w = self.Kp @ e + self.Kv @ edot - wg - self._load(t, X, Xd)
         tens, ok, msg = self._dist.solve(X, w, Af.reshape(6, self._n, order="F"))
         self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE, msg)
         return tens

@@ -18,11 +18,12 @@ from .nlp import NLP, aero_model
 from .problem import Layout, guess_angle
 
 
-def aero_wrench(robot: Robot, X: np.ndarray, V: float, aero_data=None) -> np.ndarray:
-    """Aero wrench (N, 6) at poses X (N, 6) for wind speed V (m/s); zeros when V = 0."""
+def aero_wrench(robot: Robot, X: np.ndarray, V: float, aero_data=None, Xd=None) -> np.ndarray:
+    """Aero wrench (N, 6) at poses X (N, 6) moving at Xd (default: at rest) for wind speed V
+    (m/s); zeros when V = 0."""
     if V <= 0:
         return np.zeros_like(X)
-    return aero_model(robot, aero_data).wrench(X, V)
+    return aero_model(robot, aero_data).wrench(X, V, Xd)
 
 
 def tensions_for(robot: Robot, X, w_wires, t_ref, t_min, t_max) -> np.ndarray:
@@ -67,7 +68,7 @@ def initial_guess(sc: Scenario, lay: Layout, nlp: NLP, T_phase: list[float]) -> 
     Xc, Xdc, Xddc = X[K + 1 :], Xd[K + 1 :], Xdd[K + 1 :]
     x[nlp.iZ] = np.concatenate([Xc, Xdc], axis=1).reshape(K, m, 12)[:, 1 : d + 1, :]
     x[nlp.ia] = Xddc.reshape(K, m, 6)
-    w_ext = aero_wrench(robot, Xc, sc.wind_speed, sc.aero_data)
+    w_ext = aero_wrench(robot, Xc, sc.wind_speed, sc.aero_data, Xdc)
     w_wires, f_act = robot.inverse_dynamics(Xc, Xdc, Xddc, w_ext)
     lim = sc.limits
     t_ref = (

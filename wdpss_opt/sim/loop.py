@@ -10,8 +10,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import Robot
-from ..rotations import euler_zyx_from_matrix, rot_zyx_np, rotation_angle
-from ..signals import Controller, ControllerStatus, Load, Reference
+from ..rotations import euler_rates_np, euler_zyx_from_matrix, rot_zyx_np, rotation_angle
+from ..signals import Controller, ControllerStatus, Load, Reference, as_load
 from .elastic import ElasticPlant
 from .events import contact_events
 from .plant import Plant
@@ -123,7 +123,9 @@ def simulate(
         substeps: RK4 steps per control period.
         controller_model: the controller's rig (default: the plant itself, a perfect model).
         sensor: pose/rate noise and delay (default: perfect, no delay).
-        load: external wrench on the plant ``load(t, X)`` (e.g. aerodynamics), held over a period.
+        load: external wrench on the plant ``load(t, X, Xd)`` (e.g. aerodynamics) at the true
+            pose and its rate (Euler-angle rates) at the period start, held over the period; a
+            two-argument ``load(t, X)`` is accepted (:func:`~wdpss_opt.signals.as_load`).
         controller_load: the load the controller believes in (default: ``load``).
         X0, Xd0: initial plant state (default: the reference at t = 0, at rest).
         unilateral: wires can only pull (default); False makes them rods (tests).
@@ -157,7 +159,8 @@ def simulate(
     T = float(T)
     dt = 1.0 / rate
     model = plant if controller_model is None else controller_model
-    ctrl_load = load if controller_load is None else controller_load
+    load = as_load(load)
+    ctrl_load = load if controller_load is None else as_load(controller_load)
     controller.reset(model, reference, dt, load=ctrl_load)
     Xr0, Xdr0, _, _ = reference.sample(0.0)
     X_start = Xr0 if X0 is None else X0
@@ -203,7 +206,7 @@ def simulate(
         if not finite and st is ControllerStatus.OK:  # a controller that did not say so
             st = ControllerStatus.NON_FINITE_OUTPUT
         status[k] = final_status = st.value
-        w = zero if load is None else np.asarray(load(t, X_true), dtype=float)
+        w = zero if load is None else _plant_load(load, t, X_true, v, om)
         Xr = reference.sample(t)[0]
         if not finite:
             diverged_at, stop = t, f"controller output not finite ({st.value})"
@@ -279,6 +282,11 @@ def _elastic_info(pl: Plant | ElasticPlant) -> dict[str, Any]:
         "wire_damping": [float(v) for v in pl.c],
         "initial_tensions": [float(v) for v in pl.initial_tensions],
     }
+
+
+def _plant_load(load: Load, t: float, X: np.ndarray, v: np.ndarray, om: np.ndarray) -> np.ndarray:
+    """The load on the plant at its true pose and pose rate (Euler-angle rates from omega)."""
+    return np.asarray(load(t, X, np.r_[v, euler_rates_np(X[3:], om)]), dtype=float)
 
 
 def _diverged(X: np.ndarray, R: np.ndarray, X_ref: np.ndarray, limit: float) -> bool:

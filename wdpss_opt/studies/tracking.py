@@ -99,21 +99,25 @@ class TrackingSetup:
         return model
 
     def loads(self) -> tuple[Any, Any]:
-        """(plant load, controller load): aerodynamic wrenches ``load(t, X)`` or None."""
+        """(plant load, controller load): aerodynamic wrenches ``load(t, X, Xd)`` or None.
+
+        The aero model (the scenario's data) is the plant robot's, loaded once per robot and
+        file (:func:`wdpss_opt.planning.nlp.aero_model`); each call makes its own evaluator.
+        """
         V = float(self.scenario.wind_speed)
         if V <= 0:
             return None, None
-        from ..aero import AeroModel
+        from ..planning.nlp import aero_model
 
-        aero = AeroModel.from_file(self.scenario.aero_data)
+        aero = aero_model(self.plant, self.scenario.aero_data)
         fn = FastFunction(aero.casadi_function())
         scale = 1.0 + float(self.model_error.get("aero_rel", 0.0))
 
-        def plant_load(t: float, X: np.ndarray) -> np.ndarray:
-            return fn(X, V)[0].copy()
+        def plant_load(t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+            return fn(X, Xd, V)[0].copy()
 
-        def ctrl_load(t: float, X: np.ndarray) -> np.ndarray:
-            return scale * fn(X, V)[0].copy()
+        def ctrl_load(t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
+            return scale * fn(X, Xd, V)[0].copy()
 
         return plant_load, ctrl_load
 
