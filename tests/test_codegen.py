@@ -45,7 +45,7 @@ class Built:
 @pytest.fixture(scope="session")
 def built(tmp_path_factory, robot) -> Built:
     folder = tmp_path_factory.mktemp("codegen") / "wdpss8"
-    generate(robot, folder)
+    generate(robot, folder, aero=True)
     log = build(folder, ("all", "wdpss_eval_malloc"))
     return Built(folder, robot, log.warnings)
 
@@ -102,6 +102,23 @@ def test_kinematics_match_python(built, name, width):
     if ref.shape[1] == 48:
         ref = built.robot.call(name, poses)[0].transpose(0, 2, 1).reshape(N_POSES, 48)
     _close(out[:, 1:], ref, 1e-12)
+
+
+def test_aero_wrench_matches_python(built):
+    """wdpss_aero_wrench (static tables, flow angles of the moving pose, rate terms) against
+    the Python AeroModel on random poses, rates and wind speeds (wind off included)."""
+    from wdpss_opt.loads import default_aero
+
+    rng = np.random.default_rng(RNG_SEED + 7)
+    X = _poses(built.robot, N_POSES, RNG_SEED + 7)
+    Xd = np.hstack([rng.uniform(-0.5, 0.5, (N_POSES, 3)), rng.uniform(-1.0, 1.0, (N_POSES, 3))])
+    V = rng.uniform(0.0, 40.0, (N_POSES, 1))
+    V[:10] = 0.0
+    out = built.eval("aero_wrench", np.hstack([X, Xd, V]), 6)
+    assert np.all(out[:, 0] == OK)
+    ref = default_aero().wrench(X, V[:, 0], Xd)
+    _close(out[11:, 1:], ref[11:], 1e-12)
+    np.testing.assert_array_equal(out[:10, 1:], 0.0)
 
 
 def test_lengths_and_structure_match_independent_numpy(built):

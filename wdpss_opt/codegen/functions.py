@@ -9,6 +9,7 @@ does: element ``(i, j)`` of an ``r x c`` matrix is at ``[i + r * j]``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -143,6 +144,32 @@ def model_functions(robot: Robot) -> list[CFunction]:
         check_ports(f, ins, outs)
         out.append(CFunction(key, f, doc, ins, outs))
     return out
+
+
+def aero_function(aero: Any) -> CFunction:
+    """The aerodynamic wrench of an :class:`~wdpss_opt.aero.AeroModel` (its CasADi function,
+    static tables and rate terms, B-spline tables included) as a C function."""
+    f = dense_copy(aero.casadi_function(), PREFIX + "aero_wrench")
+    ins = (
+        _pose(),
+        Port("Xd", 6, 1, "m/s, rad/s", "pose rate (velocity, Euler-angle rates)"),
+        Port("V", 1, 1, "m/s", "wind speed along +x of the fixed frame (>= 0)"),
+    )
+    outs = (
+        Port(
+            "w_aero",
+            6,
+            1,
+            "N, N m",
+            "aerodynamic force, moment about the reference point, fixed frame",
+        ),
+    )
+    check_ports(f, ins, outs)
+    doc = (
+        f"Quasi-steady aerodynamic wrench of '{aero.name}' (static tables, flow angles from the "
+        "air-relative velocity, rate derivatives), the Python AeroModel.casadi_function()."
+    )
+    return CFunction("aero_wrench", f, doc, ins, outs)
 
 
 def check_ports(f: ca.Function, ins: tuple[Port, ...], outs: tuple[Port, ...]) -> None:

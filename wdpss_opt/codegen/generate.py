@@ -10,6 +10,7 @@ from __future__ import annotations
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -26,7 +27,7 @@ from .ctext import (
     work_sizes,
     wrapper_source,
 )
-from .functions import CFunction, model_functions
+from .functions import CFunction, aero_function, model_functions
 from .mpc_qp import MpcQpResult, check_horizon, generate_mpc_qp
 from .pd import pd_function, pd_header, pd_source
 
@@ -55,6 +56,7 @@ def generate(
     pd: CFunction | None | bool = True,
     mpc_horizon: int | None = None,
     mpc_rate: float = 1000.0,
+    aero: Any = None,
 ) -> CodegenResult:
     """Generate the C library of a rig into ``folder`` (created if needed).
 
@@ -67,6 +69,8 @@ def generate(
         mpc_horizon: if given, also the MPC's QP with this horizon as OSQP's generated solver,
             in the sub-folder ``mpc_qp/`` (:func:`wdpss_opt.codegen.mpc_qp.generate_mpc_qp`,
             control rate ``mpc_rate`` Hz); its own Makefile builds it.
+        aero: an :class:`~wdpss_opt.aero.AeroModel` (or ``True``: the shipped F-15 data) adds
+            ``wdpss_aero_wrench(X, Xd, V, w_aero)`` (and ``WDPSS_HAS_AERO`` in the header).
 
     Returns:
         A :class:`CodegenResult`.
@@ -88,6 +92,12 @@ def generate(
         pd = pd_function(robot)
     pd = pd or None
     funcs = tuple(model_functions(robot))
+    if aero is True:
+        from ..loads import default_aero
+
+        aero = default_aero()
+    if aero is not None:
+        funcs += (aero_function(aero),)
     texts = _casadi_sources(funcs + ((pd,) if pd else ()))
     sizes = work_sizes(texts["wdpss_model.h"])
     texts["wdpss.h"] = render_header(robot, funcs, pd, sizes)
@@ -125,6 +135,8 @@ def render_header(
         name = "wdpss_" + f.key
         api.append(function_doc(f, name, sizes[f.c_name]))
         api.append(prototype(name, f) + "\n")
+        if f.key == "aero_wrench":
+            api.append("#define WDPSS_HAS_AERO 1\n")
     pd_api = ""
     if pd is not None:
         pd_api = pd_header(pd, sizes[pd.c_name])

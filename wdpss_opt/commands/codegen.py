@@ -45,9 +45,29 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=1000.0,
         help="control rate of that MPC (Hz); default %(default)s",
     )
+    p.add_argument(
+        "--aero",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="FILE",
+        help="also write wdpss_aero_wrench(X, Xd, V): the aerodynamic wrench of an aero file "
+        "(default: the shipped F-15 data)",
+    )
     p.add_argument("--build", action="store_true", help="also compile it (make, system cc)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=run)
+
+
+def _aero(path: str | None):
+    """The aero model ``--aero`` names: None (not asked), the shipped data ("") or a file."""
+    if path is None:
+        return None
+    if path == "":
+        return True
+    from ..aero import AeroModel
+
+    return AeroModel.from_file(path)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,7 +76,12 @@ def run(args: argparse.Namespace) -> int:
     robot = as_robot(args.problem)
     pd = False if args.no_pd else pd_function(robot, args.kp, args.kv)
     result = generate(
-        robot, args.output, pd=pd, mpc_horizon=args.mpc_horizon, mpc_rate=args.mpc_rate
+        robot,
+        args.output,
+        pd=pd,
+        mpc_horizon=args.mpc_horizon,
+        mpc_rate=args.mpc_rate,
+        aero=_aero(args.aero),
     )
     mpc = result.mpc_qp
     if args.build:

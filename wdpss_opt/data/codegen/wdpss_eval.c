@@ -16,6 +16,7 @@
  *   box_qp                 M(6n), b(6), t_min(n), t_max(n), t_ref(n), W(n)
  *                                                        -> rc, wire, t(n), res, margin, obj
  *   pd_step                see wdpss.h (inputs of wdpss_pd_step) -> rc, outputs
+ *   aero_wrench            X(6), Xd(6), V(1)             -> rc, w_aero(6) (if WDPSS_HAS_AERO)
  *   malloc_selftest        X(6)                          -> rc (one malloc + one free each)
  * Built as wdpss_eval_malloc (make wdpss_eval_malloc), every malloc / calloc / realloc / free
  * made by this library while evaluating is counted (link-time wrapping) and the count is printed
@@ -88,6 +89,12 @@ static int ev_malloc_selftest(const double *in, double *out)
     free(p);
     return p == NULL;
 }
+#ifdef WDPSS_HAS_AERO
+static int ev_aero(const double *in, double *out)
+{
+    return wdpss_aero_wrench(in, in + 6, in + 12, out);
+}
+#endif
 #ifdef WDPSS_PD_STEP_N_IN
 static int ev_pd_step(const double *in, double *out) { return wdpss_pd_step_flat(in, out); }
 #endif
@@ -109,6 +116,9 @@ static const entry table[] = {
     {"distribute", ev_distribute, 12, 4 + 2 * NW},
     {"box_qp", ev_box_qp, 10 * NW + 6, 4 + NW},
     {"malloc_selftest", ev_malloc_selftest, 6, 0},
+#ifdef WDPSS_HAS_AERO
+    {"aero_wrench", ev_aero, 13, 6},
+#endif
 #ifdef WDPSS_PD_STEP_N_IN
     {"pd_step", ev_pd_step, WDPSS_PD_STEP_N_IN, WDPSS_PD_STEP_N_OUT},
 #endif
