@@ -22,7 +22,7 @@ def test_figure_saved_at_its_size_and_backend_untouched(tmp_path):
 def test_aero_plot_draws_the_curves(tmp_path):
     before = matplotlib.get_backend()
     img = imread(plot_coefficients(AeroModel.from_file(), tmp_path / "aero.png"))
-    assert img.shape[:2] == (880, 880)  # 8 x 8 inches at 110 dpi
+    assert img.shape[:2] == (1320, 880)  # 8 x 12 inches at 110 dpi: three panels (damping)
     # not a blank canvas: many pixels are neither white nor the shading grey
     coloured = np.mean(np.ptp(img[..., :3], axis=2) > 0.2)
     assert coloured > 0.005

@@ -720,8 +720,31 @@ def _read_damping(f: Fields, data: dict[str, Any]) -> tuple[np.ndarray | None, n
 # ---------------------------------------------------------------------- plot
 
 
+def _plot_damping(model: AeroModel, ax: Any, deg: np.ndarray) -> None:
+    """The rate derivatives against alpha (table points marked); the pitch-damping sum a forced
+    pitch oscillation measures on its own axis (right), it is 40 times the lateral ones."""
+    d = model.damping_derivatives(np.radians(deg))
+    ax.axhline(0, color="0.6", lw=0.6)
+    ax.grid(alpha=0.3)
+    for key, col in (("Clp", "C4"), ("Cnr", "C5"), ("Cnp", "C3"), ("Clr", "C7")):
+        ax.plot(deg, d[key], color=col, label=key)
+        if model.damping_alpha_deg is not None:
+            pts = model.damping_table[:, DAMPING.index(key)]
+            ax.plot(model.damping_alpha_deg, pts, "o", color=col, ms=4)
+    ax.set_ylabel("lateral rate derivative (per rad)")
+    right = ax.twinx()
+    right.plot(deg, d["Cmq"] + d["Cmalphadot"], color="C2", lw=2, label="Cmq + Cmalphadot")
+    right.set_ylabel("Cmq + Cmalphadot (per rad)", color="C2")
+    lo = min(0.0, float(np.min(d["Cmq"] + d["Cmalphadot"]))) * 1.2
+    right.set_ylim(lo - 1e-9, -0.25 * lo + 1e-9)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = right.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8, ncol=3)
+
+
 def plot_coefficients(model: AeroModel, path: str | Path) -> Path:
-    """Plot the coefficients against alpha in [-90, 90] deg (table points marked) to ``path``."""
+    """Plot the coefficients against alpha in [-90, 90] deg (table points marked) to ``path``;
+    with a ``[damping]`` table, a third panel shows the rate derivatives."""
     from .plots import figure, save
 
     deg = np.linspace(-90.0, 90.0, 721)
@@ -730,7 +753,9 @@ def plot_coefficients(model: AeroModel, path: str | Path) -> Path:
     c = model.coefficients(rad, 0.0)
     cl = model.coefficients(rad, b_tab)
     cn = _normal(rad, c["CL"], c["CD"])
-    fig, (ax1, ax2) = figure(2, 1, figsize=(8, 8), sharex=True)
+    rows = 3 if model.has_damping else 2
+    fig, axes = figure(rows, 1, figsize=(8, 4 * rows), sharex=True)
+    ax1, ax2 = axes[0], axes[1]
     for ax, tab in ((ax1, model.alpha_deg), (ax2, model.lateral_alpha_deg)):
         ax.axvspan(-90, tab[0], color="0.92", lw=0)
         ax.axvspan(tab[-1], 90, color="0.92", lw=0)
@@ -747,8 +772,10 @@ def plot_coefficients(model: AeroModel, path: str | Path) -> Path:
         ax2.plot(deg, cl[key], color=col, label=key)
         ax2.plot(model.lateral_alpha_deg, getattr(model, key), "o", color=col, ms=4)
     ax2.set_ylabel(f"coefficient (beta = {model.lateral_beta_deg:g} deg)")
-    ax2.set_xlabel("angle of attack alpha (deg)")
-    ax2.set_xlim(-90, 90)
     ax2.legend(loc="upper left", fontsize=8)
+    if model.has_damping:
+        _plot_damping(model, axes[2], deg)
+    axes[-1].set_xlabel("angle of attack alpha (deg)")
+    axes[-1].set_xlim(-90, 90)
     fig.tight_layout()
     return save(fig, path)
