@@ -15,7 +15,7 @@ import sys
 
 from .errors import WdpssError
 
-_COMMANDS = ("info", "view", "modes", "workspace", "plan", "track", "codegen", "bench")
+_COMMANDS = ("info", "view", "modes", "workspace", "plan", "track", "identify", "codegen", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
