@@ -19,6 +19,7 @@ takes about as long as its longest block when a core is free.
 from __future__ import annotations
 
 import concurrent.futures
+import json
 import os
 import re
 import shutil
@@ -263,6 +264,18 @@ def _check_modes(out: str, work: Path) -> None:
     _png(work / "modes.png")
 
 
+def _check_identify(out: str, work: Path) -> None:
+    """README: the combined estimates' 95 % intervals hold the truths; the JSON has them."""
+    for name in ("Cm_alpha", "Cmq_plus_Cmalphadot"):
+        row = re.search(rf"{name}\s+all\s+(\S+)\s+\[\s*(\S+),\s*(\S+)\]\s+(\S+)", out)
+        est, lo, hi, truth = (float(v) for v in row.groups())
+        assert lo <= truth <= hi and lo <= est <= hi, out
+    d = json.loads((work / "pitch.json").read_text())["derivatives"]
+    s = d["Cmq_plus_Cmalphadot"]
+    assert s["truth"] == pytest.approx(-4.70 - 11.887, abs=1e-9)  # the shipped file's sum
+    assert s["ci95"][0] <= s["truth"] <= s["ci95"][1] and s["stderr"] > 0
+
+
 CHECKS = {
     "wdpss-opt plan problems/sweep_paper.toml": _check_plan_sweep,
     "wdpss-opt plan problems/sweep_paper_dwell.toml --out dwell.npz": _check_plan_dwell,
@@ -278,6 +291,7 @@ CHECKS = {
     ),
     "wdpss-opt modes problems/wdpss8_paper.toml --sting problems/sting_paper.toml "
     "--plot modes.png": _check_modes,
+    "wdpss-opt identify problems/forced_oscillation_pitch.toml --json pitch.json": _check_identify,
 }
 
 

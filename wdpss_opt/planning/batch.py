@@ -5,16 +5,23 @@ from __future__ import annotations
 import concurrent.futures as cf
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
-from ..errors import InfeasibleError, InputError
+from ..errors import InfeasibleError, InputError, SolverError
 from ..model import Robot
 from ..scenario import Scenario, load_scenario, scenario_from_dict
 from .planner import Planner
 from .problem import layout
 from .result import Plan
+
+#: Objective of a fixed-frequency feasibility probe: no time term; effort and smoothness only
+#: regularise (any feasible plan will do).
+PROBE_OBJECTIVE = MappingProxyType(
+    {"objective.time": 0.0, "objective.effort": 1e-7, "objective.smoothness": 1e-7}
+)
 
 
 def to_scenario(
@@ -138,38 +145,106 @@ def max_frequency(
         raise InputError("max_frequency: the scenario's sweep must be an oscillation")
     out = []
     for a in amplitudes_deg:
-        v = sc.replace(
-            {
-                "sweep.amplitude_deg": float(a),
-                "sweep.frequency_hz": None,
-                "objective.time": max(sc.objective.time, 1.0),
-                "objective.effort": 1e-7,  # a regulariser only: the pure minimum period
-                "objective.smoothness": 1e-7,
-            }
-        )
+        v = min_period_scenario(sc, float(a))
         try:
             f_lo = plan(v, **kw).stats["frequency_hz"]
         except InfeasibleError:
             out.append((float(a), None))
             continue
         fixed = v.replace(
-            {"objective.time": 0.0, "sweep.frequency_hz": f_lo, "solver.max_iter": probe_iter}
+            {**PROBE_OBJECTIVE, "sweep.frequency_hz": f_lo, "solver.max_iter": probe_iter}
         )
 
         def feasible(f: float, fixed=fixed) -> bool:
-            try:
-                plan(fixed.replace({"sweep.frequency_hz": f}), warm=True, **kw)
-                return True
-            except InfeasibleError:
-                return False
+            return probe(fixed.replace({"sweep.frequency_hz": f}), **kw) is not None
 
-        f_hi = 1.05 * f_lo
-        for _ in range(20):
-            if not feasible(f_hi):
-                break
-            f_lo, f_hi = f_hi, 1.05 * f_hi
-        while f_hi - f_lo > rel_tol * f_lo:
-            mid = 0.5 * (f_lo + f_hi)
-            f_lo, f_hi = (mid, f_hi) if feasible(mid) else (f_lo, mid)
-        out.append((float(a), float(f_lo)))
+        out.append((float(a), largest_feasible(feasible, f_lo, rel_tol)[0]))
     return out
+
+
+def min_period_scenario(sc: Scenario, amplitude_deg: float) -> Scenario:
+    """The scenario's oscillation at ``amplitude_deg`` (deg) with its period free and minimised
+    (the time objective; effort and smoothness weights only regularise)."""
+    return sc.replace(
+        {
+            "sweep.amplitude_deg": float(amplitude_deg),
+            "sweep.frequency_hz": None,
+            "objective.time": max(sc.objective.time, 1.0),
+            "objective.effort": 1e-7,  # a regulariser only: the pure minimum period
+            "objective.smoothness": 1e-7,
+        }
+    )
+
+
+def probe(
+    problem: Scenario, warm: bool = True, errors: list | None = None, **kw: Any
+) -> Plan | None:
+    """One feasibility probe: the plan (``warm``: started from this thread's last feasible plan
+    of the same shape), or None when no plan comes out: infeasible, or not proven within
+    ``solver.max_iter`` (InfeasibleError), or stopped there on a feasible but unconverged point
+    (SolverError; options the solver rejects raise already in the caller's first, unprobed
+    solve). ``errors``: a list that receives the exception of a failed probe. ``kw``: see
+    :func:`plan`."""
+    try:
+        return plan(problem, warm=warm, **kw)
+    except (InfeasibleError, SolverError) as exc:
+        if errors is not None:
+            errors.append(exc)
+        return None
+
+
+def largest_feasible(
+    feasible: Callable[[float], bool],
+    lo: float,
+    rel_tol: float,
+    *,
+    step: float = 1.05,
+    cap: float = math.inf,
+    steps: int = 20,
+    first: float | None = None,
+) -> tuple[float, bool]:
+    """The largest x found with ``feasible(x)``, from a feasible ``lo > 0``: ``(x, capped)``.
+
+    Steps up from ``lo`` by the factor ``step`` (at most ``steps`` times, never beyond ``cap``)
+    until a probe fails, then bisects the bracket until ``hi - lo <= rel_tol * lo`` (at the
+    geometric mean while ``hi > 2 lo``, else the arithmetic one). ``first``: a guess above
+    ``lo``, tried first: stepping up starts from it when it is feasible, and steps down from it
+    by ``step`` to a feasible value (or ``lo``) when it is not. ``capped``: ``cap`` itself was
+    feasible (then ``x = cap``, no bracket). Same units as ``lo`` (Hz, deg, ...).
+    """
+    start = lo if first is None or first <= lo else min(first, cap)
+    if start > lo and not feasible(start):
+        lo, hi = _step_down(feasible, lo, start, step, rel_tol)
+    elif start > lo and start >= cap:
+        return float(start), True
+    else:
+        lo, hi, capped = _step_up(feasible, start, step, cap, steps)
+        if capped:
+            return float(lo), True
+    while hi - lo > rel_tol * lo:
+        mid = math.sqrt(lo * hi) if hi > 2.0 * lo else 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
+    return float(lo), False
+
+
+def _step_up(feasible, lo: float, step: float, cap: float, steps: int) -> tuple:
+    """From a feasible lo: ``(lo, hi, capped)``, hi the first failing step (not proven when all
+    ``steps`` passed), or ``(cap, cap, True)`` when the cap is feasible."""
+    hi = min(step * lo, cap)
+    for _ in range(steps):
+        if not feasible(hi):
+            break
+        if hi >= cap:
+            return hi, hi, True
+        lo, hi = hi, min(step * hi, cap)
+    return lo, hi, False
+
+
+def _step_down(feasible, lo: float, hi: float, step: float, rel_tol: float) -> tuple:
+    """From an infeasible hi above a feasible lo: ``(lo, hi)`` with ``hi / lo <= step (1 +
+    rel_tol)``, stepping hi down by ``step`` to the first feasible value (or to ``lo``)."""
+    while hi / step > lo * (1.0 + rel_tol):
+        if feasible(hi / step):
+            return hi / step, hi
+        hi /= step
+    return lo, hi
