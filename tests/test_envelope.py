@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 from conftest import PROBLEMS
+from test_planning import _rk4  # the independent RK4 of the planner proofs
 
 from wdpss_opt.errors import InfeasibleError, InputError
 from wdpss_opt.planning import Envelope, max_amplitude, max_frequency, plan, plot_envelope
@@ -111,13 +112,7 @@ def _rk4_interval_error(robot, p) -> float:
     def f(X, Xd):
         return Xd, robot.forward_dynamics(X, Xd, p.tau)
 
-    for _ in range(sub):
-        k1 = f(X, Xd)
-        k2 = f(X + h / 2 * k1[0], Xd + h / 2 * k1[1])
-        k3 = f(X + h / 2 * k2[0], Xd + h / 2 * k2[1])
-        k4 = f(X + h * k3[0], Xd + h * k3[1])
-        X = X + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        Xd = Xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    X, _ = _rk4(f, X, Xd, h, sub)
     return float(np.degrees(np.abs(X[:, 3:] - p.X[1:, 3:]).max()))
 
 

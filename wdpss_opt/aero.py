@@ -452,6 +452,17 @@ def _mirror(deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return m, np.abs(deg) > 90.0
 
 
+def _spline_grid(knots: np.ndarray) -> np.ndarray:
+    """B-spline grid (deg) over the whole circle: every knot (and its mirror image about
+    +/-90 deg) plus a regular 1-degree grid away from the knots."""
+    knots = np.concatenate([knots, 180.0 - knots[knots > 0], -180.0 - knots[knots < 0]])
+    knots = np.unique(np.concatenate([knots, [-180.0, 180.0]]))
+    regular = np.arange(-180.0, 180.0 + 0.5 * _GRID_STEP_DEG, _GRID_STEP_DEG)
+    gap = np.min(np.abs(regular[:, None] - knots[None, :]), axis=1)
+    grid = np.unique(np.concatenate([knots, regular[gap > _MIN_KNOT_GAP_DEG]]))
+    return grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
+
+
 def _build_grid(model: AeroModel) -> tuple[np.ndarray, np.ndarray]:
     from scipy.interpolate import PchipInterpolator
 
@@ -468,15 +479,8 @@ def _build_grid(model: AeroModel) -> tuple[np.ndarray, np.ndarray]:
     lat = [_hold_ends(model.lateral_alpha_deg, col / div) for col in (model.CY, model.Cl, model.Cn)]
     pchips = [PchipInterpolator(k_deg, col) for col in long_cols]
     pchips += [PchipInterpolator(x, y) for x, y in lat]
-    # 3. B-spline grid over the whole circle: every knot (and its mirror image) plus a regular
-    #    1-degree grid away from the knots
-    knots = np.concatenate([k_deg] + [x for x, _ in lat])
-    knots = np.concatenate([knots, 180.0 - knots[knots > 0], -180.0 - knots[knots < 0]])
-    knots = np.unique(np.concatenate([knots, [-180.0, 180.0]]))
-    regular = np.arange(-180.0, 180.0 + 0.5 * _GRID_STEP_DEG, _GRID_STEP_DEG)
-    gap = np.min(np.abs(regular[:, None] - knots[None, :]), axis=1)
-    grid = np.unique(np.concatenate([knots, regular[gap > _MIN_KNOT_GAP_DEG]]))
-    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
+    # 3. B-spline grid over the whole circle (_spline_grid)
+    grid = _spline_grid(np.concatenate([k_deg] + [x for x, _ in lat]))
     # 4. values; beyond +/-90 deg (the tail facing the wind: no rig pose reaches it) the
     #    flat-plate mirror CL(180 - a) = -CL(a), the others even, keeps the spline continuous
     #    across +/-90 and +/-180 degrees.
@@ -491,13 +495,7 @@ def _build_damping_grid(model: AeroModel) -> tuple[np.ndarray, np.ndarray]:
     between the table's points (as JSBSim interpolates), held at the end values beyond them,
     even about +/-90 deg (as the static columns; no rig pose goes beyond). The B-spline through
     these samples rounds the corners at the table's points over about a degree."""
-    knots = np.asarray(model.damping_alpha_deg, dtype=float)
-    knots = np.concatenate([knots, 180.0 - knots[knots > 0], -180.0 - knots[knots < 0]])
-    knots = np.unique(np.concatenate([knots, [-180.0, 180.0]]))
-    regular = np.arange(-180.0, 180.0 + 0.5 * _GRID_STEP_DEG, _GRID_STEP_DEG)
-    gap = np.min(np.abs(regular[:, None] - knots[None, :]), axis=1)
-    grid = np.unique(np.concatenate([knots, regular[gap > _MIN_KNOT_GAP_DEG]]))
-    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
+    grid = _spline_grid(np.asarray(model.damping_alpha_deg, dtype=float))
     base, _ = _mirror(grid)
     tab = model.damping_table
     values = np.stack([np.interp(base, model.damping_alpha_deg, tab[:, j]) for j in range(8)], 1)
