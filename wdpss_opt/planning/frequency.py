@@ -268,7 +268,7 @@ def check_plan(sc: Scenario, plan, nlp, out: dict, data: dict) -> None:
             [(plan.t[:-1, None] + s * np.diff(plan.t)[:, None]).ravel(), plan.t[-1:]]
         )
         Xs, Xds, _, taus = plan.sample(td)
-        w = aero_wrench(r, Xs, sc.wind_speed, sc.aero_data)
+        w = aero_wrench(r, Xs, sc.wind_speed, sc.aero_data, Xds)  # the moving pose's wrench
         ts = r.tensions(Xs, Xds, taus, w)
         # a wire below 0 N between the nodes is slack: the stiffness model's t0 = 0
         fd = r.modes(Xs, np.maximum(ts, 0.0)).lowest_hz
