@@ -29,7 +29,7 @@ import numpy as np
 from benchmarks.common import machine
 from wdpss_opt.errors import WdpssError
 from wdpss_opt.planning import Planner
-from wdpss_opt.planning.compiled import LAST, cache_dir
+from wdpss_opt.planning.compiled import cache_dir
 from wdpss_opt.planning.nlp import point_function
 from wdpss_opt.scenario import load_scenario
 
@@ -113,7 +113,8 @@ def run(quick: bool = False) -> dict:
     probe = Planner(sc, intervals=K, compile=None)  # is a compiled library already cached?
     if not quick or probe.nlp.local["compiled"]:
         cases["custom + compiled C"] = _case(sc, K, compile=True)
-    compile_time = LAST["compile_time"]
+    compiled_case = cases.get("custom + compiled C")
+    compile_time = compiled_case["plan"].stats["compile_time"] if compiled_case else 0.0
     if not quick:
         s6 = sc.replace({"solver.tol": 1e-6})  # fatrop stalls short of 1e-8 here
         cases["ipopt, 30 intervals"] = _case(s6, 30)

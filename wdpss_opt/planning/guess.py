@@ -79,6 +79,8 @@ def initial_guess(sc: Scenario, lay: Layout, nlp: NLP, T_phase: list[float]) -> 
     t = tensions_for(robot, Xc, w_wires, t_ref, lim.tension_min, lim.tension_max)
     tau = (t - f_act).reshape(K, m, robot.n_wires).mean(axis=1)
     x[nlp.itau] = np.clip(tau, lim.actuator_min, lim.actuator_max)
+    if nlp.stages:  # tp_k = tau_{k-1} (tp_0 = tau_0)
+        x[nlp.itp] = x[nlp.itau[np.r_[0, np.arange(K)]]]
     for j, ph in enumerate(nlp.free_phases):
         x[nlp.ih[j]] = T_phase[ph] / lay.phases[ph].K
     return x

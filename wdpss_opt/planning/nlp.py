@@ -21,6 +21,12 @@ the screen of :func:`wdpss_opt.planning.frequency.needs_rows`), the six LDL^T pi
 S the mass-normalised stiffness at the node's pose and tensions) are rows ``>= PIVOT_MIN`` at every
 check point; their curvature is left out of the Lagrangian Hessian (see that module).
 
+Stage form (``stages=True``, what fatrop needs): the smoothness term couples tau of neighbouring
+intervals, which no stage structure allows. The stage form carries the previous interval's tau
+as part of the state, ``x_k = (z_k, tp_k)`` with the gap row ``tp_{k+1} = tau_k``, and penalises
+``|tau_k - tp_k|^2`` inside stage k (``tp_0`` is free, so the k = 0 term vanishes at the optimum):
+the same optimum, with a block-banded Hessian.
+
 Everything that varies between sweeps of one shape is a parameter (fixed step lengths, wind speed,
 t_ref, the weights) or a bound (angles, references, limits), so re-solving never rebuilds.
 """
@@ -108,9 +114,11 @@ class NLP:
     interval functions are compiled to C once and cached on disk (:mod:`.compiled`).
     """
 
-    def __init__(self, robot: Robot, lay: Layout, compile: bool | None = None) -> None:
+    def __init__(
+        self, robot: Robot, lay: Layout, compile: bool | None = None, stages: bool = False
+    ) -> None:
         t0 = time.perf_counter()
-        self.robot, self.layout = robot, lay
+        self.robot, self.layout, self.stages = robot, lay, stages
         n, d, K = robot.n_wires, lay.degree, lay.K
         self.n, self.d, self.K = n, d, K
         tau_n = np.array(nodes(d, lay.scheme))
@@ -123,15 +131,17 @@ class NLP:
         self.free_phases = [i for i, p in enumerate(lay.phases) if p.free]
         self.fixed_phases = [i for i, p in enumerate(lay.phases) if not p.free]
         v = Vars()
-        iz, itau, iZ, ia = [], [], [], []
+        iz, itp, itau, iZ, ia = [], [], [], [], []
         for _ in range(K):
             iz.append(v.add(12))
+            itp.append(v.add(n if stages else 0))
             itau.append(v.add(n))
             iZ.append(v.add(12, d).T)
             ia.append(v.add(6, m).T)
         iz.append(v.add(12))
+        itp.append(v.add(n if stages else 0))
         self.ih = v.add(len(self.free_phases))
-        self.iz, self.itau = np.array(iz), np.array(itau)
+        self.iz, self.itau, self.itp = np.array(iz), np.array(itau), np.array(itp)
         self.iZ, self.ia = np.array(iZ), np.array(ia)
         self.nx = v.n
         # parameters: fixed step lengths, wind speed, t_ref (n), weights (time, effort, smooth),
@@ -167,7 +177,9 @@ class NLP:
         self.IW, self.ih_xp = IW, ih_xp
         self.GI = np.vstack([IW, gi_h[None, :]])  # (nw, K), -1: a parameter, not in x
         self.nw = self.GI.shape[0]
-        neq = 12 * d + 6 * m + 12
+        ne_f = 12 * d + 6 * m + 12  # the interval function's equality rows
+        self.n_tp = n if self.stages else 0  # stage form: tp gap rows after the continuity rows
+        neq = ne_f + self.n_tp
         self.neq_loc, self.nt_loc = neq, n * m
         self.clearance = self.robot.clearance_function(lay.clearance) if lay.clearance else None
         nc = len(self.clearance.labels) if self.clearance is not None else 0
@@ -184,12 +196,15 @@ class NLP:
         self.ig_v = (base + neq + self.nt_loc + np.arange(self.nt_loc)).reshape(K, m, n)
         self.ig_c = (base + neq + 2 * self.nt_loc + np.arange(nc * m)).reshape(K, m, nc)
         off_f = neq + 2 * self.nt_loc + nc * m
-        self.rows_f_local = off_f + np.arange(nf * m)
+        self.rows_f_local = off_f - self.n_tp + np.arange(nf * m)  # rows of the interval function
         self.ig_f = (base + off_f + np.arange(nf * m)).reshape(K, m, nf)
         self.ng = K * nloc + (12 if lay.periodic else 0)
         self.ig_tag = [(k, "dynamics") for k in range(K) for _ in range(nloc)]
         self.ig_tag += [(K - 1, "periodicity")] * (12 if lay.periodic else 0)
-        self.GR = (base + np.arange(nloc)).T  # (nloc, K) global row of each local row
+        self.ig_tp = base + 12 + np.arange(self.n_tp)  # (K, n_tp) tp_{k+1} - tau_k rows
+        # (nloc - n_tp, K): global row of each row of the interval function
+        local = np.arange(nloc - self.n_tp)
+        self.GR = (base + np.where(local < 12, local, local + self.n_tp)).T
 
     def _interval_function(self, robot: Robot, lay: Layout) -> ca.Function:
         """``(w, V, t_ref) -> (g_local, effort)`` of one interval (SX).
@@ -249,15 +264,21 @@ class NLP:
         )
         tau = ca.reshape(x[self.itau.ravel().tolist()], n, K)
         T = ca.sum2(W[-1, :])
-        smooth = ca.sumsqr(tau[:, 1:] - tau[:, :-1]) if K > 1 else ca.MX(0)
+        if self.stages:
+            tp = ca.reshape(x[self.itp.ravel().tolist()], n, K + 1)
+            smooth = ca.sumsqr(tau - tp[:, :K])
+        else:
+            smooth = ca.sumsqr(tau[:, 1:] - tau[:, :-1]) if K > 1 else ca.MX(0)
         f_simple = wts[0] * T + wts[2] * smooth
         periodic = self.layout.periodic
         per = x[self.iz[K].tolist()] - x[self.iz[0].tolist()] if periodic else ca.MX(0, 1)
 
         # values: g in global order = local rows scattered by GR (+ periodicity rows)
         gl, eff = loc["F"].map(K, "serial")(W, V, tref)
+        if self.stages:
+            gl = ca.vertcat(gl[:12, :], tp[:, 1:] - tau, gl[12:, :])
         g_vals = ca.vertcat(ca.vec(gl), per)
-        ne_loc = self.GR.size
+        ne_loc = K * (self.GR.shape[0] + self.n_tp)
         f = f_simple + wts[1] * ca.sum2(eff) / n
         self.nlp = {"x": x, "p": p, "f": f, "g": g_vals}
         self.time_fn = ca.Function("duration", [x, p], [T])
@@ -268,16 +289,21 @@ class NLP:
         Cg = self.GI[jc, :]
         keep = (Cg >= 0).ravel(order="F")
         Rk, Ck = R.ravel(order="F")[keep], Cg.ravel(order="F")[keep]
+        # constant entries: stage-form gap rows (+tp_k+1, -tau_k), periodicity (+z_K, -z_0)
+        const_r, const_c, const_v = [np.zeros(0, int)], [np.zeros(0, int)], [np.zeros(0)]
+        if self.n_tp:
+            const_r += [self.ig_tp.ravel()] * 2
+            const_c += [self.itp[1:].ravel(), self.itau.ravel()]
+            const_v += [np.ones(self.ig_tp.size), -np.ones(self.ig_tp.size)]
         if periodic:
-            rp = np.concatenate([ne_loc + np.arange(12)] * 2)
-            cp = np.concatenate([self.iz[K], self.iz[0]])
-            Rk, Ck = np.concatenate([Rk, rp]), np.concatenate([Ck, cp])
+            const_r += [ne_loc + np.arange(12)] * 2
+            const_c += [self.iz[K], self.iz[0]]
+            const_v += [np.ones(12), -np.ones(12)]
+        Rk, Ck = np.concatenate([Rk, *const_r]), np.concatenate([Ck, *const_c])
         uniq, pos, sr, sc = _ccs_index(self.ng, Rk, Ck)
         Jsp = ca.Sparsity.triplet(self.ng, nx, sr, sc)
         _, jnz = loc["jac"].map(K, "serial")(W, V, tref)
-        src = ca.vec(jnz)[np.nonzero(keep)[0].tolist()]
-        if periodic:
-            src = ca.vertcat(src, ca.DM.ones(12), -ca.DM.ones(12))
+        src = ca.vertcat(ca.vec(jnz)[np.nonzero(keep)[0].tolist()], ca.DM(np.concatenate(const_v)))
         inv = np.empty(len(uniq), int)
         inv[pos] = np.arange(len(pos))
         J = ca.sparsity_cast(src[inv.tolist()], Jsp)
@@ -297,7 +323,7 @@ class NLP:
         keepH = ((HR >= 0) & (HC >= 0)).ravel(order="F")
         a, b = HR.ravel(order="F")[keepH], HC.ravel(order="F")[keepH]
         rows, cols = np.minimum(a, b), np.maximum(a, b)
-        s_r, s_c, s_v = _smooth_hessian(self.itau)
+        s_r, s_c, s_v = _smooth_hessian(self.itau, self.itp if self.stages else None)
         rows_all, cols_all = np.concatenate([rows, s_r]), np.concatenate([cols, s_c])
         uniq, pos, sr, sc = _ccs_index(nx, rows_all, cols_all)
         Hsp = ca.Sparsity.triplet(nx, nx, sr, sc)
@@ -347,12 +373,8 @@ class NLP:
                 opts.update(jac_g=self.jac_g, grad_f=self.grad_f, hess_lag=self.hess_lag)
             elif name == "ipopt":
                 opts["expand"] = derivatives == "expand"
-            else:  # fatrop: stages x_k = z_k, u_k = (tau, Z, a); gap rows first in each stage
-                if self.free_phases or self.layout.periodic:
-                    raise InputError(
-                        "fatrop: only fixed-duration, non-periodic sweeps have the "
-                        "stage structure it needs; use ipopt"
-                    )
+            else:  # fatrop: x_k = (z_k, tp_k), u_k = (tau, Z, a); gap rows first in each stage
+                self._check_stages()
                 eq = np.zeros(self.ng, bool)
                 eq[self.ig_eq] = True
                 nu = self.nw - 1 - 24
@@ -360,16 +382,34 @@ class NLP:
                     equality=eq.tolist(),
                     structure_detection="manual",
                     N=self.K,
-                    nx=[12] * (self.K + 1),
+                    nx=[12 + self.n_tp] * (self.K + 1),
                     nu=[nu] * self.K + [0],
                     ng=[self.GR.shape[0] - 12] * self.K + [0],
                 )
             self._solvers[key] = (ca.nlpsol("plan", name, self.nlp, opts), time.perf_counter() - t0)
         return self._solvers[key]
 
+    def _check_stages(self) -> None:
+        """fatrop needs the stage form of a fixed-duration, open, Radau problem."""
+        why = None
+        if self.free_phases or self.layout.periodic:
+            why = "only fixed-duration, non-periodic sweeps have the stage structure it needs"
+        elif self.m > self.d + 1:
+            why = "Legendre collocation checks tau = 1, which couples the next stage (use radau)"
+        elif not self.stages:
+            why = "the NLP was built without its stage form (nlp_for(..., stages=True))"
+        if why:
+            raise InputError(f"fatrop: {why}; use ipopt")
 
-def _smooth_hessian(itau: np.ndarray):
-    """Upper-triangle entries of the Hessian of sum_k |tau_k+1 - tau_k|^2 (unit weight)."""
+
+def _smooth_hessian(itau: np.ndarray, itp: np.ndarray | None = None):
+    """Upper-triangle entries of the Hessian of sum_k |tau_k+1 - tau_k|^2 (unit weight), or of
+    the stage form's sum_k |tau_k - tp_k|^2 when ``itp`` is given."""
+    if itp is not None:
+        a, b = itau.ravel(), itp[:-1].ravel()
+        r = np.concatenate([a, b, np.minimum(a, b)])
+        c = np.concatenate([a, b, np.maximum(a, b)])
+        return r, c, np.concatenate([np.full(2 * a.size, 2.0), np.full(a.size, -2.0)])
     K = itau.shape[0]
     cnt = np.full(K, 2.0)
     if K == 1:
@@ -398,7 +438,7 @@ def local_derivatives(
     ``no_curvature`` (local indices) enter the Hessian without their second derivatives (their
     multipliers are ignored there: a Gauss-Newton treatment of those rows).
     """
-    from .compiled import LAST, maybe_compile
+    from .compiled import maybe_compile
 
     w, V, tref = F.sx_in()
     g, eff = F(w, V, tref)
@@ -418,9 +458,9 @@ def local_derivatives(
         "grad": ca.Function("interval_grad", [w, V, tref], [eff, ca.gradient(eff, w)]),
         "hess": ca.Function("interval_hess", [w, V, tref, lam, s], [ca.vertcat(*H.nonzeros())]),
     }
-    out = maybe_compile(fns, compile)
+    out, info = maybe_compile(fns, compile)
     out["F"] = F  # values stay SX: casadi may differentiate them (e.g. final multipliers)
-    out["compiled"], out["compile_time"] = bool(LAST["compiled"]), float(LAST["compile_time"])
+    out["compiled"], out["compile_time"], out["kernels"] = info.compiled, info.compile_time, info
     out.update(
         jac_rows=np.array(jr), jac_cols=np.array(jc), hess_rows=np.array(hr), hess_cols=np.array(hc)
     )
@@ -441,6 +481,10 @@ def solver_options(
             "mu_strategy": "adaptive",
             "linear_solver": "mumps",
             "mumps_pivot_order": 0,
+            # MUMPS's own row/column scaling costs a third of each factorisation here and changes
+            # no iterate on the shipped sweeps (docs/planning.md, "Where the time goes")
+            "mumps_permuting_scaling": 0,
+            "mumps_scaling": 0,
         }
         if warm:
             ip.update(
@@ -455,6 +499,8 @@ def solver_options(
         ip.update(extra)
         return {"ipopt": ip, "print_time": False, "error_on_fail": False}
     fo = {"print_level": 5 if verbose else 0, "max_iter": max_iter, "tol": tol}
+    # fatrop starts from mu_init = 1e2 by default: far from the central path of a good guess
+    fo.update({"mu_init": 1e-5 if warm else 0.1})
     fo.update(extra)
     return {
         "fatrop": fo,
@@ -465,7 +511,9 @@ def solver_options(
     }
 
 
-def nlp_for(robot: Robot, lay: Layout, compile: bool | None = None) -> NLP:
+def nlp_for(robot: Robot, lay: Layout, compile: bool | None = None, stages: bool = False) -> NLP:
     """The NLP of (robot, layout shape), built once and cached per robot (see
-    :mod:`.compiled` for ``compile``)."""
-    return robot.derived(("nlp", lay.key, compile), lambda: NLP(robot, lay, compile))
+    :mod:`.compiled` for ``compile``; ``stages``: the stage form fatrop needs)."""
+    return robot.derived(
+        ("nlp", lay.key, compile, stages), lambda: NLP(robot, lay, compile, stages)
+    )

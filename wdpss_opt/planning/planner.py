@@ -48,7 +48,8 @@ class Planner:
         self.solver_name = solver or scenario.solver.name
         self.layout: Layout = layout(scenario, intervals)
         t0 = time.perf_counter()
-        self.nlp: NLP = nlp_for(scenario.robot, self.layout, compile)
+        stages = self.solver_name == "fatrop"  # the stage form (see nlp)
+        self.nlp: NLP = nlp_for(scenario.robot, self.layout, compile, stages)
         self.build_time = time.perf_counter() - t0
         self.last: dict | None = None
         self.derivatives = "custom"  # see NLP.solver (the benchmark compares the others)
