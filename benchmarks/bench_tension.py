@@ -17,6 +17,12 @@ OSQP rows, all through :class:`wdpss_opt.tension.TensionSolver` (checks included
 The issue's aim "OSQP warm at least 2x faster than OSQP cold" is judged on warm against cold
 (reuse against no reuse).
 
+Polygon rows (issue 15, aim <= 1 us per pose batched): ``distribute_many(...,
+solver="polygon", A=A)`` with the precomputed pose-major A of every other row (one blocked
+transposing copy inside), and with A from ``robot.structure_matrix(P)`` (the library's batched
+kinematics: component-major storage, no copy). The machine is shared: absolute times vary
+several-fold from run to run; read the ratios to the baseline.
+
 One call per pose (issue 10): ``distribute(robot, X, w_ext)`` per pose (A(X) and gravity inside,
 the calling thread's cached solver) against quadprog through ``qpsolvers.solve_qp`` per pose,
 once with precomputed A and b (the baseline row) and once computing them per pose with the
@@ -48,6 +54,9 @@ WARM = "OSQP warm (one instance, matrix updates, warm start)"
 SAME = "OSQP, same instance, no warm start"
 COLD = "OSQP cold (new solver set up per pose, as a per-pose QP toolbox does)"
 POLYGON = "polygon, batched (exact, with checks)"
+POLYGON_CM = "polygon, batched, A from robot.structure_matrix (component-major)"
+POLYGON_AIM = 1.0
+"""Issue 15: the polygon solver batched <= 1 us per pose (1.9 us before)."""
 DISTRIBUTE = "distribute(robot, X, w_ext), one call per pose (A(X), gravity inside)"
 QUADPROG_X = "quadprog, qpsolvers.solve_qp per pose, A(X) and gravity per pose"
 
@@ -172,10 +181,16 @@ def run(quick: bool = False) -> dict:
     cold = TensionSolver(robot, include_gravity=False)
     with_A = TensionSolver(robot)
     w_aero = w - wg[:N]
+    A_cm = robot.structure_matrix(Pn)  # a view of component-major storage
+    assert np.abs(A_cm - A).max() < 1e-12
     tensions = {}
     cases = {
         POLYGON: lambda: distribute_many(
             robot, Pn, w, solver="polygon", include_gravity=False, A=A
+        ),
+        POLYGON_CM: lambda: tensions.__setitem__(
+            POLYGON_CM,
+            distribute_many(robot, Pn, w, solver="polygon", include_gravity=False, A=A_cm).tensions,
         ),
         WARM: lambda: tensions.__setitem__(WARM, _loop(warm, A, w)),
         SAME: lambda: tensions.__setitem__(SAME, _loop(same, A, w)),
@@ -240,6 +255,11 @@ def run(quick: bool = False) -> dict:
                 "target": 2.0,
                 "value": m[COLD] / m[WARM],
                 "met": bool(m[COLD] / m[WARM] >= 2.0),
+            },
+            f"polygon, batched <= {POLYGON_AIM:g} us per pose (exact, with checks)": {
+                "target": POLYGON_AIM,
+                "value": m[POLYGON],
+                "met": bool(m[POLYGON] <= POLYGON_AIM),
             },
             "fastest path <= 5 us per pose": {
                 "target": 5.0,

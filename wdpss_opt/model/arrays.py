@@ -44,20 +44,16 @@ def real_array(name: str, x) -> np.ndarray:
 
 
 def zero_length_wires(robot, X: np.ndarray) -> list[tuple[int, int]]:
-    """(pose index, wire index) of every wire of length zero at the poses X (N, 6)."""
-    g = robot.geometry
-    from ..rotations import rot_zyx_np
+    """(pose index, wire index) of every wire of length zero at the poses X (N, 6), in pose
+    order (lengths from :func:`~wdpss_opt.model.kinematics.lengths_and_structure_np`, the
+    operations of the CasADi model; poses with NaN or inf have none)."""
+    from .kinematics import lengths_and_structure_np
 
-    out = []
-    for k, x in enumerate(np.atleast_2d(X)):
-        if not np.all(np.isfinite(x)):
-            continue
-        P = x[:3] + (rot_zyx_np(x[3:]) @ g.attach.T).T
-        d = g.base - P
-        with np.errstate(over="ignore", invalid="ignore"):
-            ell = np.sqrt(np.sum(d * d, axis=1))
-        out += [(k, int(i)) for i in np.nonzero(ell == 0.0)[0]]
-    return out
+    P = np.atleast_2d(np.asarray(X, dtype=float))
+    with np.errstate(all="ignore"):
+        ell = lengths_and_structure_np(robot.geometry, P, structure=False).lengths
+    k, i = np.nonzero(ell.T == 0.0)
+    return [(int(a), int(b)) for a, b in zip(k, i, strict=True)]
 
 
 def nonfinite_error(robot, what: str, X) -> InputError:

@@ -1,6 +1,16 @@
-"""Forward kinematics: the pose from measured wire lengths.
+"""Kinematics in numbers: wire lengths and structure matrices of many poses (batched numpy), and
+forward kinematics (the pose from measured wire lengths).
 
-Two methods:
+**Batched inverse kinematics** (:func:`lengths_and_structure_np`): the numpy form of
+``core_terms``' lengths, unit vectors, joints and structure matrix
+(``wdpss_opt/model/expressions.py``, the symbolic home of the formulas), operation for operation,
+vectorised over poses in a component-major layout (every array ends in the pose axis, so each
+numpy call runs over ``n N`` contiguous numbers). :meth:`Robot.call
+<wdpss_opt.model.Robot.call>` evaluates these Functions through it for batches of at least
+:data:`NUMPY_BATCH_MIN` poses; the tests hold it to the CasADi Functions to 1e-14 on random
+poses.
+
+Forward kinematics, two methods:
 
 * **Closed form** for the WDPSS-8 topology (two joints each held by three wires whose bases are
   not collinear, plus wires to joints off the axis through them): trilateration of the nose and
@@ -24,11 +34,85 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError, KinematicsError, TopologyError
-from ..rotations import euler_zyx_from_matrix, rot_zyx_np, rotation_angle, skew_np, wrap_angles_np
+from ..rotations import (
+    _rot_rows,
+    euler_zyx_from_matrix,
+    rot_zyx_np,
+    rotation_angle,
+    skew_np,
+    wrap_angles_np,
+)
 from .arrays import real_array
 
 if TYPE_CHECKING:
     from .robot import Robot
+
+
+NUMPY_BATCH_MIN = 64
+"""Smallest batch :meth:`Robot.call <wdpss_opt.model.Robot.call>` evaluates with
+:func:`lengths_and_structure_np` (below it a CasADi map is faster: each numpy call costs about
+a microsecond whatever its size)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchKinematics:
+    """Lengths, unit vectors, joints and structure matrices of N poses, component-major.
+
+    Attributes (the pose index last):
+        lengths: (n, N) wire lengths ``l_i``, m.
+        A: (6, n, N) structure matrices: ``A[:3]`` the unit vectors ``u_i`` (from ``P_i``
+            towards ``B_i``, dimensionless), ``A[3:]`` the moment rows ``(R a_i) x u_i`` (m);
+            None when not asked for.
+        joints: (3, n, N) model joints ``P_i`` in the fixed frame (m), or None when not asked
+            for.
+    """
+
+    lengths: np.ndarray
+    A: np.ndarray | None
+    joints: np.ndarray | None
+
+
+def lengths_and_structure_np(
+    geometry, P: np.ndarray, structure: bool = True, joints: bool = False
+) -> BatchKinematics:
+    """Wire lengths and structure matrices of N poses ``P`` (N, 6) (m, rad), batched numpy.
+
+    The same operations, in the same order, as ``core_terms`` in
+    :mod:`wdpss_opt.model.expressions`: ``R`` from the shared rotation rows,
+    ``r_i = R a_i``, ``d_i = B_i - (p + r_i)``, ``l_i = sqrt(d_x^2 + d_y^2 + d_z^2)``,
+    ``u_i = d_i / l_i``, moment rows ``r_i x u_i`` (only ``R a_i`` may round differently: a
+    matrix product). ``P`` is not checked (the caller does: :meth:`Robot.call
+    <wdpss_opt.model.Robot.call>`); a wire of length zero gives NaN in its unit vector (no
+    warning), an overflowing pose inf. ``structure=False``: lengths (and joints) only (``A`` is
+    None). Returns fresh arrays (:class:`BatchKinematics`).
+    """
+    N = P.shape[0]
+    base_t = geometry.base.T[:, :, None]  # (3, n, 1)
+    att = np.ascontiguousarray(P[:, 3:].T)  # (3, N)
+    c, s = np.cos(att), np.sin(att)
+    R = np.array(_rot_rows(c[0], s[0], c[1], s[1], c[2], s[2]))  # (3, 3, N)
+    r = geometry.attach @ R  # (3, n, N): r[k, i] = (R a_i)_k
+    A = np.empty((6 if structure else 3, geometry.n_wires, N))
+    d = A[:3]
+    np.add(np.ascontiguousarray(P[:, :3].T)[:, None, :], r, out=d)  # P_i = p + R a_i
+    P_i = d.copy() if joints else None
+    np.subtract(base_t, d, out=d)  # d_i = B_i - P_i
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        ell = d[0] * d[0]
+        tmp = d[1] * d[1]
+        ell += tmp
+        np.multiply(d[2], d[2], out=tmp)
+        ell += tmp
+        np.sqrt(ell, out=ell)
+        if not structure:
+            return BatchKinematics(ell, None, P_i)
+        np.divide(d, ell, out=d)  # u_i, rows 0..2 of A
+        u = d
+        for k, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):  # r x u, as casadi.cross
+            np.multiply(r[a], u[b], out=A[3 + k])
+            np.multiply(r[b], u[a], out=tmp)
+            A[3 + k] -= tmp
+    return BatchKinematics(ell, A, P_i)
 
 
 @dataclasses.dataclass(frozen=True)

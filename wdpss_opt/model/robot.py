@@ -23,6 +23,7 @@ from ..evaluators import Workspace
 from ..geometry import Geometry
 from .arrays import nonfinite_error, real_array
 from .expressions import build_functions
+from .kinematics import NUMPY_BATCH_MIN, lengths_and_structure_np
 from .stiffness import build_stiffness_function
 from .twist import TwistModel
 
@@ -75,6 +76,15 @@ class _Functions(dict):
         return [(k, self[k]) for k in self._names()]
 
 
+_NUMPY_FORMS = {  # Functions of X alone that robot.call batches with lengths_and_structure_np
+    "lengths": (("lengths", None),),
+    "structure_matrix": (("A", slice(None)),),
+    "lengths_and_structure": (("lengths", None), ("A", slice(None))),
+    "unit_vectors": (("A", slice(0, 3)),),
+    "joints": (("joints", slice(None)),),
+}
+
+
 def _as_batch(name: str, x, width: int) -> tuple[np.ndarray, bool]:
     a = real_array(name, x)
     if a.ndim == 1 and a.shape[0] == width:
@@ -89,9 +99,13 @@ class Robot:
     """A rig: its geometry and the CasADi functions of its model (built once, reused).
 
     Numpy wrappers accept one pose ``(6,)`` or many ``(N, 6)``; many poses go through a
-    ``Function.map(N)`` built once per N. Vector outputs come back as ``(k,)`` or ``(N, k)``,
-    matrix outputs as ``(r, c)`` or ``(N, r, c)``. Safe to share between threads: every
-    thread evaluates through its own :class:`~wdpss_opt.evaluators.Workspace`.
+    ``Function.map(N)`` built once per N, except lengths, joints, unit vectors and structure
+    matrices of at least :data:`~wdpss_opt.model.kinematics.NUMPY_BATCH_MIN` poses, which the
+    batched numpy kernel :func:`~wdpss_opt.model.kinematics.lengths_and_structure_np`
+    evaluates (the same operations, tested equal to the Functions to 1e-14). Vector outputs
+    come back as ``(k,)`` or ``(N, k)``, matrix outputs as ``(r, c)`` or ``(N, r, c)`` (batched
+    outputs may be views of arrays stored in another order). Safe to share between threads:
+    every thread evaluates through its own :class:`~wdpss_opt.evaluators.Workspace`.
     """
 
     geometry: Geometry
@@ -193,7 +207,11 @@ class Robot:
         overflows raises :class:`~wdpss_opt.errors.InputError` (naming the wire). Returns a
         tuple of numpy outputs: vectors as ``(k,)`` or ``(N, k)``, matrices as ``(r, c)`` or
         ``(N, r, c)``. Evaluation goes through CasADi's zero-copy buffer interface (numpy
-        memory in and out), with the calling thread's workspace unless one is given.
+        memory in and out), with the calling thread's workspace unless one is given; batches
+        of at least :data:`~wdpss_opt.model.kinematics.NUMPY_BATCH_MIN` poses of ``lengths``,
+        ``joints``, ``unit_vectors``, ``structure_matrix`` and ``lengths_and_structure`` go
+        through the numpy kernel instead (component-major storage: the outputs are views,
+        ``A.transpose(1, 2, 0)`` is C-contiguous).
         """
         widths, in_names, out_shapes = self._spec(name)
         if len(args) != len(widths):
@@ -219,6 +237,8 @@ class Robot:
             return tuple(
                 np.empty((0, rows) if cols == 1 else (0, rows, cols)) for rows, cols in out_shapes
             )
+        if batched and N >= NUMPY_BATCH_MIN and name in _NUMPY_FORMS:
+            return self._call_numpy(name, batches[0][0])
         ws = self.workspace() if workspace is None else workspace
         fn = self.mapped(name, N) if batched else self.functions[name]
         buf, trigger = ws.buffer(fn, (name, N if batched else None))
@@ -246,6 +266,25 @@ class Robot:
                 block = o.reshape(N, cols, rows).transpose(0, 2, 1)
                 result.append(block if batched else np.ascontiguousarray(block[0]))
         return tuple(result)
+
+    def _call_numpy(self, name: str, X: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`call` of ``name`` (a key of ``_NUMPY_FORMS``) for a checked batch X (N, 6)
+        through :func:`~wdpss_opt.model.kinematics.lengths_and_structure_np`: outputs as
+        :meth:`call` gives them ((N, n), (N, r, n)), views of component-major arrays."""
+        forms = _NUMPY_FORMS[name]
+        structure = any(f == "A" for f, _ in forms)
+        kin = lengths_and_structure_np(
+            self.geometry, X, structure=structure, joints=any(f == "joints" for f, _ in forms)
+        )
+        # Inputs are finite and at most MAX_INPUT (1e150): every d_i^2 sum is below 1e301, so
+        # lengths and joints are finite, and A is finite exactly when every length is positive
+        # (|u_i| <= 1 then; a zero length, also one whose squares underflow, gives 0 / 0).
+        if structure and not float(np.minimum.reduce(kin.lengths, None)) > 0.0:
+            raise nonfinite_error(self, name, X)
+        return tuple(
+            getattr(kin, f).T if rows is None else getattr(kin, f)[rows].transpose(2, 0, 1)
+            for f, rows in forms
+        )
 
     # ------------------------------------------------------------------ kinematics
     def lengths(self, X) -> np.ndarray:

@@ -5,6 +5,12 @@
 In the metric of ``N^T W N`` the QP optimum is the projection of the unconstrained minimiser onto
 the polygon: the point itself, its projection onto a violated edge, or a vertex whose KKT
 multipliers are non-negative.
+
+For a diagonal W the unconstrained minimiser is the particular solution nearest ``t_ref`` in the
+W metric, ``t_ref + W^-1/2 Y^T z`` with ``Y`` the orthonormalised rows of ``A W^-1/2`` (modified
+Gram-Schmidt, :func:`_orthonormal_rows_t`): the null space is needed only for the few poses
+where that point leaves the limits. Every array is component-major, (index, pose), so each
+numpy call runs over all poses at once.
 """
 
 from __future__ import annotations
@@ -20,102 +26,228 @@ from .infeasible import diagnose, pose_text
 from .problem import NotFiniteStructure, Spec, finite
 from .result import Status, TensionBatch, TensionResult
 
+_BLOCK = 512
+"""Poses per block of a transposing copy (pose-major A to component-major)."""
+
+
+def _by_index(A: np.ndarray) -> np.ndarray:
+    """Structure matrices A (N, m, n) as the component-major view (m, n, N) (no copy;
+    C-contiguous when A comes from :meth:`Robot.call <wdpss_opt.model.Robot.call>`'s batched
+    path)."""
+    return A.transpose(1, 2, 0)
+
 
 def _cholesky_rows(A: np.ndarray, b: np.ndarray, tref: np.ndarray):
-    """Null spaces and particular solutions through the Cholesky factor of ``A A^T``.
+    """:func:`_cholesky_rows_t` of pose-major A (N, m, n) and b (N, m)."""
+    return _cholesky_rows_t(_by_index(A), np.ascontiguousarray(b.T), tref)
 
-    With ``A A^T = L L^T`` (6 x 6, factorised by hand, vectorised over poses) ``Y = L^-1 A`` has
-    orthonormal rows spanning the row space of A, so ``I - Y^T Y`` projects onto the null space
-    and ``t_p = t_ref + Y^T L^-1 (b - A t_ref)`` is the particular solution nearest ``t_ref``.
-    The null-space basis is two projector columns (the longest, then the longest remainder),
-    orthonormalised. Arrays are (index, pose): every formula runs on length-N vectors.
 
-    Returns ``v1, v2`` (n, N) the basis, ``tp`` (n, N), ``ok`` (N,): False where a pivot is
-    not positive or ``L`` is ill-conditioned (``min L_ii < 1e-6 max L_ii``, i.e. cond(A) above
-    about 1e6: the normal equations would lose too many digits).
+def _rhs_rows(At: np.ndarray, bT: np.ndarray, tref: np.ndarray) -> np.ndarray:
+    """``[A | b - A t_ref]`` (m, n + 1, N), a fresh array, from ``At`` (m, n, N), ``bT`` (m, N)."""
+    m, n, N = At.shape
+    R = np.empty((m, n + 1, N))
+    if At.flags.c_contiguous:
+        R[:, :n] = At
+    else:  # a transposing copy, in blocks of poses that stay in cache (twice as fast)
+        for k in range(0, N, _BLOCK):
+            R[:, :n, k : k + _BLOCK] = At[:, :, k : k + _BLOCK]
+    np.subtract(bT, tref @ R[:, :n], out=R[:, n])
+    return R
+
+
+def _orthonormal_rows_t(R: np.ndarray) -> np.ndarray:
+    """Modified Gram-Schmidt on the rows of ``A`` in ``R = [A | r]`` (m, n + 1, N), in place.
+
+    Afterwards ``R = [Y | z]`` with ``A = L Y`` (L lower triangular, the Cholesky factor of
+    ``A A^T``; Y orthonormal rows spanning the row space of A) and ``z = L^-1 r``. Returns ``ok``
+    (N,): False where a pivot ``L_kk`` is not positive or ``min L_kk < 1e-6 max L_kk`` (cond(A)
+    above about 1e6: A is near rank loss and the SVD decides).
     """
-    N, m, n = A.shape
-    S = np.ascontiguousarray((A @ A.transpose(0, 2, 1)).transpose(1, 2, 0))  # (m, m, N)
-    R = np.empty((m, n + 1, N))  # right-hand sides [A | b - A t_ref]
-    R[:, :n] = A.transpose(1, 2, 0)
-    R[:, n] = (b - A @ tref).T
-    L = np.zeros((m, m, N))
-    ok = np.ones(N, dtype=bool)
-    for i in range(m):
-        col = S[i:, i] - np.einsum("jkN,kN->jN", L[i:, :i], L[i, :i])
-        ok &= col[0] > 0.0
-        d = np.sqrt(np.where(col[0] > 0.0, col[0], 1.0))
-        L[i, i] = d
-        L[i + 1 :, i] = col[1:] / d
-        R[i] -= np.einsum("kN,kcN->cN", L[i, :i], R[:i])  # forward substitution, in place
-        R[i] /= d
-    diag = np.einsum("iiN->iN", L)
-    ok &= diag.min(axis=0) > 1e-6 * diag.max(axis=0)
-    Y, z = R[:, :n], R[:, n]
-    tp = tref[:, None] + np.einsum("kjN,kN->jN", Y, z)
-    pdiag = 1.0 - np.einsum("kjN,kjN->jN", Y, Y)  # diagonal of the projector I - Y^T Y
-    poses = np.arange(N)
+    m, n1, N = R.shape
+    n = n1 - 1
+    diag = np.empty((m, N))
+    tmp = np.empty((n1, N))
+    for k in range(m):
+        yk = R[k]
+        nrm = np.sqrt(np.einsum("wN,wN->N", yk[:n], yk[:n]))
+        diag[k] = nrm
+        yk /= np.where(nrm > 0.0, nrm, 1.0)
+        if k + 1 < m:
+            c = np.einsum("wN,iwN->iN", yk[:n], R[k + 1 :, :n])
+            for i in range(k + 1, m):
+                R[i] -= np.multiply(yk, c[i - k - 1], out=tmp)
+    return diag.min(axis=0) > 1e-6 * diag.max(axis=0)
+
+
+def _null_basis_t(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal basis ``v1, v2`` (n, K) of the complement of the orthonormal rows Y
+    (m, n, K) (m = n - 2): two columns of the projector ``I - Y^T Y`` (the longest, then the
+    longest remainder), orthonormalised."""
+    K = Y.shape[2]
+    poses = np.arange(K)
+    pdiag = np.einsum("kjN,kjN->jN", Y, Y)
+    np.subtract(1.0, pdiag, out=pdiag)  # diagonal of the projector I - Y^T Y
     j1 = np.argmax(pdiag, axis=0)
-    v1 = -np.einsum("kjN,kN->jN", Y, Y[:, j1, poses])  # column j1 of the projector
+    v1 = np.einsum("kjN,kN->jN", Y, np.take_along_axis(Y, j1[None, None], 1)[:, 0])
+    np.negative(v1, out=v1)  # column j1 of the projector
     v1[j1, poses] += 1.0
     v1 /= np.sqrt(pdiag[j1, poses])
-    j2 = np.argmax(pdiag - v1 * v1, axis=0)  # |P e_j - v1 (v1 . P e_j)|^2 = P_jj - v1_j^2
-    v2 = -np.einsum("kjN,kN->jN", Y, Y[:, j2, poses])
+    pdiag -= v1 * v1  # |P e_j - v1 (v1 . P e_j)|^2 = P_jj - v1_j^2
+    j2 = np.argmax(pdiag, axis=0)
+    v2 = np.einsum("kjN,kN->jN", Y, np.take_along_axis(Y, j2[None, None], 1)[:, 0])
+    np.negative(v2, out=v2)
     v2[j2, poses] += 1.0
     v2 -= v1 * np.einsum("jN,jN->N", v1, v2)
     v2 /= np.sqrt(np.einsum("jN,jN->N", v2, v2))
+    return v1, v2
+
+
+def _cholesky_rows_t(At: np.ndarray, bT: np.ndarray, tref: np.ndarray):
+    """Null spaces and particular solutions through the factor ``L`` of ``A A^T = L L^T``.
+
+    ``Y = L^-1 A`` (:func:`_orthonormal_rows_t`: modified Gram-Schmidt, which gives the
+    Cholesky factor without forming ``A A^T``) has orthonormal rows spanning the row space of
+    A, so ``I - Y^T Y`` projects onto the null space and ``t_p = t_ref + Y^T L^-1 (b - A
+    t_ref)`` is the particular solution nearest ``t_ref``; the basis is
+    :func:`_null_basis_t`. Component-major: ``At`` (m, n, N) structure matrices, ``bT``
+    (m, N) wrenches (N, N m), ``tref`` (n,) N.
+
+    Returns ``v1, v2`` (n, N) the basis, ``tp`` (n, N), ``ok`` (N,) (see
+    :func:`_orthonormal_rows_t`).
+    """
+    n = At.shape[1]
+    R = _rhs_rows(At, bT, tref)
+    ok = _orthonormal_rows_t(R)
+    Y = R[:, :n]
+    tp = np.einsum("kjN,kN->jN", Y, R[:, n])
+    tp += tref[:, None]
+    v1, v2 = _null_basis_t(Y)
     return v1, v2, tp, ok
 
 
 def _null_spaces(A: np.ndarray, b: np.ndarray, tref: np.ndarray):
+    """:func:`_null_spaces_t` of pose-major A (N, m, n) and b (N, m)."""
+    return _null_spaces_t(_by_index(A), np.ascontiguousarray(b.T), tref)
+
+
+def _null_spaces_t(At: np.ndarray, bT: np.ndarray, tref: np.ndarray):
     """Orthonormal null-space bases ``v1, v2`` (n, N), particular solutions ``tp`` (n, N)
-    nearest ``tref``, rank-6 flag (N,): :func:`_cholesky_rows`, and the SVD where A is near
-    rank loss (rank 6 there when the smallest singular value exceeds 1e-10 of the largest)."""
-    v1, v2, tp, ok = _cholesky_rows(A, b, tref)
-    full = np.ones(A.shape[0], dtype=bool)
+    nearest ``tref``, rank-6 flag (N,): :func:`_cholesky_rows_t` (component-major ``At``
+    (m, n, N), ``bT`` (m, N)), and the SVD where A is near rank loss (rank 6 there when the
+    smallest singular value exceeds 1e-10 of the largest)."""
+    v1, v2, tp, ok = _cholesky_rows_t(At, bT, tref)
+    full = np.ones(At.shape[2], dtype=bool)
     if not ok.all():
-        idx = np.nonzero(~ok)[0]
-        if not finite(A[idx]):  # a wire of zero length at a pose (NaN pose data)
-            raise NotFiniteStructure("the structure matrix contains NaN or inf")
-        U, S, Vt = np.linalg.svd(A[idx])
-        full[idx] = S[:, -1] > 1e-10 * S[:, 0]
-        v1[:, idx], v2[:, idx] = Vt[:, 6, :].T, Vt[:, 7, :].T
-        Sinv = np.where(S > 1e-10 * S[:, :1], 1.0 / np.where(S > 0, S, 1.0), 0.0)
-        r = b[idx] - A[idx] @ tref
-        coef = np.einsum("kji,kj->ki", U, r) * Sinv
-        tp[:, idx] = (tref + np.einsum("kji,kj->ki", Vt[:, :6, :], coef)).T
+        _svd_null_spaces(At, bT, tref, np.nonzero(~ok)[0], v1, v2, tp, full)
     return v1, v2, tp, full
+
+
+def _svd_null_spaces(At, bT, tref, idx, v1, v2, tp, full) -> None:
+    """The SVD's null-space basis, particular solution and rank-6 flag for the poses ``idx``,
+    written into ``v1, v2, tp`` (n, N) and ``full`` (N,)."""
+    Ak = At[:, :, idx].transpose(2, 0, 1)  # (K, m, n)
+    if not finite(Ak):  # a wire of zero length at a pose (NaN pose data)
+        raise NotFiniteStructure("the structure matrix contains NaN or inf")
+    U, S, Vt = np.linalg.svd(Ak)
+    full[idx] = S[:, -1] > 1e-10 * S[:, 0]
+    v1[:, idx], v2[:, idx] = Vt[:, 6, :].T, Vt[:, 7, :].T
+    Sinv = np.where(S > 1e-10 * S[:, :1], 1.0 / np.where(S > 0, S, 1.0), 0.0)
+    r = bT[:, idx].T - Ak @ tref
+    coef = np.einsum("kji,kj->ki", U, r) * Sinv
+    tp[:, idx] = (tref + np.einsum("kji,kj->ki", Vt[:, :6, :], coef)).T
 
 
 def solve(spec: Spec, A: np.ndarray, b: np.ndarray):
     """Exact QP optimum for N poses (redundancy 2): t (N, n), found (N,), rank6 (N,).
 
-    ``t = t_p + v1 lam_1 + v2 lam_2``; the unconstrained optimum ``lam0 = -Q^-1 c`` (``Q = N^T W
-    N``, ``c = N^T W (t_p - t_ref)``, 2 x 2 in closed form) is the answer where it is within
-    the limits; the other poses go to :func:`_on_polygon`.
+    :func:`solve_t` of pose-major A (N, 6, n) and b (N, 6).
     """
-    v1, v2, tp, rank6 = _null_spaces(A, b, spec.t_ref)
+    tT, found, rank6, _ = solve_t(spec, _by_index(A), np.ascontiguousarray(b.T))
+    return np.ascontiguousarray(tT.T), found, rank6
+
+
+def solve_t(spec: Spec, At: np.ndarray, bT: np.ndarray):
+    """Exact QP optimum for N poses (redundancy 2), component-major: ``At`` (6, n, N), ``bT``
+    (6, N). Returns tensions (n, N) (N), found (N,), rank6 (N,), and ``inside`` (N,): the
+    poses whose unconstrained optimum is within the limits (their tensions need no clip).
+
+    Diagonal W: the unconstrained optimum is ``t_ref + W^-1/2 Y^T z`` from the orthonormalised
+    rows of ``A W^-1/2`` (:func:`_orthonormal_rows_t`); the null space is built only for the
+    poses where it leaves the limits (then :func:`_on_polygon`, in the basis ``W^-1/2 V``
+    with ``V`` orthonormal, so ``Q = I`` and ``lambda_0 = 0``). Poses near rank loss and a
+    full W go through :func:`_solve_general`.
+    """
+    if not spec.W_diag:
+        return _solve_general(spec, At, bT)
+    n = At.shape[1]
+    w = spec.w
+    scale = None if np.all(w == w[0]) else 1.0 / np.sqrt(w)  # W = c I: the Euclidean metric
+    R = _rhs_rows(At, bT, spec.t_ref)
+    if scale is not None:
+        R[:, :n] *= scale[:, None]  # A W^-1/2 (the residual b - A t_ref is unchanged)
+    ok = _orthonormal_rows_t(R)
+    Y = R[:, :n]
+    tT = np.einsum("kjN,kN->jN", Y, R[:, n])  # W^1/2 (t - t_ref)
+    if scale is not None:
+        tT *= scale[:, None]
+    tT += spec.t_ref[:, None]
+    with np.errstate(invalid="ignore"):  # NaN where A has NaN: not inside
+        inside = ok & ((tT >= spec.t_min[:, None]) & (tT <= spec.t_max[:, None])).all(axis=0)
+    found, rank6 = inside.copy(), ok.copy()
+    rest = np.nonzero(~inside & ok)[0]
+    if rest.size:
+        v1, v2 = _null_basis_t(np.ascontiguousarray(Y[:, :, rest]))
+        if scale is not None:
+            v1 *= scale[:, None]
+            v2 *= scale[:, None]
+        K = rest.size
+        Q = np.tile([1.0, 0.0, 1.0], (K, 1))
+        Nb = np.stack([v1.T, v2.T], axis=2)  # (K, n, 2)
+        t_rest, found[rest] = _on_polygon(spec, Nb, tT[:, rest].T, Q, np.zeros((K, 2)))
+        tT[:, rest] = t_rest.T
+    bad = np.nonzero(~ok)[0]
+    if bad.size:  # near rank loss: the general path (the SVD decides the rank)
+        tb, fb, rb, ib = _solve_general(spec, np.ascontiguousarray(At[:, :, bad]), bT[:, bad])
+        tT[:, bad], found[bad], rank6[bad], inside[bad] = tb, fb, rb, ib
+    return tT, found, rank6, inside
+
+
+def _solve_general(spec: Spec, At: np.ndarray, bT: np.ndarray):
+    """:func:`solve_t` for any W (and poses near rank loss): ``t = t_p + v1 lam_1 + v2
+    lam_2`` from :func:`_null_spaces_t`; the unconstrained optimum ``lam0 = -Q^-1 c`` (``Q =
+    N^T W N``, ``c = N^T W (t_p - t_ref)``, 2 x 2 in closed form) is the answer where it is
+    within the limits; the other poses go to :func:`_on_polygon`."""
+    v1, v2, tp, rank6 = _null_spaces_t(At, bT, spec.t_ref)
     e = tp - spec.t_ref[:, None]
     if spec.W_diag:
         w = spec.w[:, None]
         Wv1, Wv2 = w * v1, w * v2
     else:
         Wv1, Wv2 = spec.W @ v1, spec.W @ v2
-    q11, q12, q22 = (Wv1 * v1).sum(0), (Wv1 * v2).sum(0), (Wv2 * v2).sum(0)
-    c1, c2 = (Wv1 * e).sum(0), (Wv2 * e).sum(0)
+    q11, q12, q22 = _colsum(Wv1, v1), _colsum(Wv1, v2), _colsum(Wv2, v2)
+    c1, c2 = _colsum(Wv1, e), _colsum(Wv2, e)
     det = q11 * q22 - q12 * q12
     lam1 = (q12 * c2 - q22 * c1) / det
     lam2 = (q12 * c1 - q11 * c2) / det
-    t = (tp + v1 * lam1 + v2 * lam2).T  # (N, n)
-    inside = rank6 & np.all((t >= spec.t_min) & (t <= spec.t_max), axis=1)
+    tT = v1 * lam1
+    tT += tp
+    tT += v2 * lam2
+    with np.errstate(invalid="ignore"):  # NaN tensions where A lost rank: not inside
+        inside = rank6 & ((tT >= spec.t_min[:, None]) & (tT <= spec.t_max[:, None])).all(axis=0)
     found = inside.copy()
     rest = np.nonzero(~inside & rank6)[0]
     if rest.size:
         Nb = np.stack([v1[:, rest].T, v2[:, rest].T], axis=2)  # (K, n, 2)
         Q = np.stack([q11[rest], q12[rest], q22[rest]], axis=1)
         lam = np.stack([lam1[rest], lam2[rest]], axis=1)
-        t[rest], found[rest] = _on_polygon(spec, Nb, tp[:, rest].T, Q, lam)
-    return t, found, rank6
+        t_rest, found[rest] = _on_polygon(spec, Nb, tp[:, rest].T, Q, lam)
+        tT[:, rest] = t_rest.T
+    return tT, found, rank6, inside
+
+
+def _colsum(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_j a_j b_j`` per pose of (n, N) arrays: (N,)."""
+    return np.einsum("jN,jN->N", a, b)
 
 
 def _on_polygon(spec: Spec, Nb, tp, Q, lam0):
@@ -228,23 +360,43 @@ def _vertices(nu, lo, hi, tol, mu0):
     return v[rows, k], d[rows, k]
 
 
+_STATUS_DTYPE = f"<U{max(len(st.value) for st in Status)}"
+
+
 def solve_batch(spec: Spec, A: np.ndarray, b: np.ndarray, poses):
-    """Polygon solver over N poses: statuses (N,) str, tensions, margins, messages (N lists).
+    """Polygon solver over N poses: statuses (N,) str, tensions (N, n) (N), wrench residuals
+    (N,) (N, N m), margins (N,) (N), messages (N strings).
 
     Every optimum is re-checked: tensions within the limits (after a clip of at most 1e-7 N)
     and residual <= res_tol; near-degenerate polygons are refined on the active set, and
-    the rest diagnosed (infeasible, or rank loss with the rank in the message).
+    the rest diagnosed (infeasible, or rank loss with the rank in the message). The work runs
+    component-major (:func:`solve_t`); only those poses are handled one by one.
     """
     N = A.shape[0]
     if spec.n != 8:
         raise InputError(f"solver 'polygon' needs redundancy 2 (8 wires), the rig has {spec.n}")
-    t, found, rank6 = solve(spec, A, b)
-    tensions = np.minimum(np.maximum(t, spec.t_min), spec.t_max)
-    clip_err = np.max(np.abs(t - tensions), axis=1)
-    resid = np.max(np.abs((A @ tensions[:, :, None])[:, :, 0] - b), axis=1)
+    At, bT = _by_index(A), np.ascontiguousarray(b.T)
+    tT, found, rank6, inside = solve_t(spec, At, bT)
+    lo, hi = spec.t_min[:, None], spec.t_max[:, None]
+    clip_err = np.zeros(N)
+    if not inside.all():  # clip the others (the poses inside are within the limits)
+        idx = np.nonzero(~inside)[0]
+        t_out = tT[:, idx]
+        clipped = np.minimum(np.maximum(t_out, lo), hi)
+        clip_err[idx] = np.max(np.abs(t_out - clipped), axis=0)
+        tT[:, idx] = clipped
+    tensions = np.ascontiguousarray(tT.T)
+    if At.flags.c_contiguous:  # A t - b in the layout A is stored in
+        r = np.einsum("iwN,wN->iN", At, tT)
+        r -= bT
+        resid = np.max(np.abs(r, out=r), axis=0)
+    else:
+        r = np.einsum("Niw,Nw->Ni", A, tensions)
+        r -= b
+        resid = np.max(np.abs(r, out=r), axis=1)
     good = found & (clip_err <= 1e-7) & (resid <= spec.res_tol)
-    status = np.full(N, Status.SOLVED.value, dtype=object)
-    mg = np.min(np.minimum(tensions - spec.t_min, spec.t_max - tensions), axis=1)
+    mg = np.min(np.minimum(tT - lo, hi - tT), axis=0)
+    status = np.full(N, Status.SOLVED.value, dtype=_STATUS_DTYPE)
     messages = [""] * N
     for k in np.nonzero(~good)[0]:
         X = None if poses is None else poses[k]
@@ -257,15 +409,17 @@ def solve_batch(spec: Spec, A: np.ndarray, b: np.ndarray, poses):
                 f"solver 'polygon' needs rank(A) = 6 (redundancy 2); A has rank {rk} "
                 f"at {pose_text(X)}; use solver='osqp' ({st.value}: {msg})"
             )
-            continue
-        if found[k]:  # near-degenerate polygon: refine exactly on the active set
-            tr = polish_active_set(spec, A[k], b[k], tensions[k])
+        else:
+            tr = None
+            if found[k]:  # near-degenerate polygon: refine exactly on the active set
+                tr = polish_active_set(spec, A[k], b[k], tensions[k])
             if tr is not None:
                 tensions[k], mg[k] = tr, margin(spec, tr)
-                continue
-        st, tk, msg, mk = diagnose(spec, A[k], b[k], X)
-        status[k], tensions[k], messages[k], mg[k] = st.value, tk, msg, mk
-    return status.astype(str), tensions, mg, messages
+            else:
+                st, tk, msg, mk = diagnose(spec, A[k], b[k], X)
+                status[k], tensions[k], messages[k], mg[k] = st.value, tk, msg, mk
+        resid[k] = np.max(np.abs(A[k] @ tensions[k] - b[k]))
+    return status, tensions, resid, mg, messages
 
 
 class PolygonBackend(Backend):
@@ -281,19 +435,18 @@ class PolygonBackend(Backend):
         super().__init__(spec)
 
     def solve(self, A: np.ndarray, b: np.ndarray, X, t0: float) -> TensionResult:
-        st, t, mg, msg = solve_batch(
+        st, t, res, mg, msg = solve_batch(
             self.spec, A[None], b[None], None if X is None else np.asarray(X)[None]
         )
-        t_ = t[0]
-        res = float(np.abs(A @ t_ - b).max())
         dt = time.perf_counter() - t0
-        return TensionResult(Status(st[0]), t_, res, float(mg[0]), 0, dt, self.name, msg[0])
+        return TensionResult(
+            Status(str(st[0])), t[0], float(res[0]), float(mg[0]), 0, dt, self.name, msg[0]
+        )
 
     def solve_many(self, A: np.ndarray, b: np.ndarray, P, progress: bool = False) -> TensionBatch:
         N = A.shape[0]
         t0 = time.perf_counter()
-        st, t, mg, msgs = solve_batch(self.spec, A, b, P)
+        st, t, resid, mg, msgs = solve_batch(self.spec, A, b, P)
         dt = (time.perf_counter() - t0) / max(N, 1)
-        resid = np.max(np.abs(np.einsum("kij,kj->ki", A, t) - b), axis=1)
         zeros = np.zeros(N, dtype=int)
         return TensionBatch(st, t, resid, mg, zeros, np.full(N, dt), self.name, tuple(msgs))
