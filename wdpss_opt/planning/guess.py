@@ -67,7 +67,7 @@ def initial_guess(sc: Scenario, lay: Layout, nlp: NLP, T_phase: list[float]) -> 
     x[nlp.iz] = np.concatenate([X[: K + 1], Xd[: K + 1]], axis=1)
     Xc, Xdc, Xddc = X[K + 1 :], Xd[K + 1 :], Xdd[K + 1 :]
     x[nlp.iZ] = np.concatenate([Xc, Xdc], axis=1).reshape(K, m, 12)[:, 1 : d + 1, :]
-    x[nlp.ia] = Xddc.reshape(K, m, 6)
+    x[nlp.ia] = Xddc.reshape(K, m, 6)[:, nlp.free_a]
     w_ext = aero_wrench(robot, Xc, sc.wind_speed, sc.aero_data, Xdc)
     w_wires, f_act = robot.inverse_dynamics(Xc, Xdc, Xddc, w_ext)
     lim = sc.limits

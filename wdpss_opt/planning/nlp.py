@@ -3,14 +3,20 @@
 Decision variables, stage by stage (interval k = 0..K-1, then the final state):
 ``z_k = (X_k, Xd_k)`` (12) at the interval start, ``tau_k`` (n, constant on the interval),
 ``Z_kj`` (12 each) at the collocation nodes j = 1..d, and the accelerations ``a_kp`` (6 each) at
-the *check points* p: tau = 0, the collocation nodes and, for Legendre, tau = 1. Free phase
-durations enter as one step length h per phase, after the stages.
+the *check points* p that are not collocation nodes: tau = 0 and, for Legendre, tau = 1 (tau
+jumps there, so the acceleration does too). At the nodes the acceleration is the derivative of
+the rate polynomial, ``a_j = sum_r C_rj Xd_r / h``, substituted rather than a variable. With
+Radau the last node is tau = 1, so ``z_k+1`` *is* that node: one variable, no continuity row
+(:attr:`NLP.shared_end`). Free phase durations enter as one step length h per phase, after the
+stages. (Eliminating the node accelerations and the end copies takes the paper sweep from 8 012
+variables and 13 600 rows to 5 012 and 9 808: docs/planning.md, "Where the time goes".)
 
-Constraints per interval: the collocation equations ``sum_r C_rj X_r = h Xd_j`` and
-``sum_r C_rj Xd_r = h a_j`` (linear in the node values), the implicit Eq. 6 wrench residual
+Constraints per interval: the collocation equations ``sum_r C_rj X_r = h Xd_j`` (linear in the
+node values), the implicit Eq. 6 wrench residual
 ``robot.functions["residual"](X_p, Xd_p, a_p, tau_k, w_aero(X_p, V)) = 0`` at every check point
 (no 6 x 6 solve in the NLP: this is what keeps the Hessian cheap), continuity
-``z_{k+1} = sum_r D_r z_r``, and the path constraints at every check point: tensions
+``z_{k+1} = sum_r D_r z_r`` (Legendre, or the stage form), and the path constraints at every
+check point: tensions
 ``tensions_implicit`` within the limits and wire speeds ``wire_rates`` within +/- the maximum. The
 checks at tau = 0 and 1 make the tension limits hold on both sides of every jump of tau. With
 ``limits.clearance_min`` set, the elementary clearances of
@@ -126,19 +132,35 @@ class NLP:
             [[0.0], tau_n[1:]] + ([[1.0]] if lay.scheme == "legendre" else [])
         )
         m = self.m = len(self.check_tau)
-        self.C, self.D, self.B = coefficients(d, lay.scheme)
         self.phase_of = np.concatenate([[i] * p.K for i, p in enumerate(lay.phases)])
         self.free_phases = [i for i, p in enumerate(lay.phases) if p.free]
         self.fixed_phases = [i for i, p in enumerate(lay.phases) if not p.free]
+        # accelerations that are variables: at the check points that are not collocation nodes
+        # (tau = 0 and, for Legendre, tau = 1); at the nodes they are the derivative of the
+        # rate polynomial, sum_r C_rj Xd_r / h, substituted in the interval function. With a
+        # free duration h is a variable and 1/h is hard on Newton (a dwell took 127 iterations
+        # instead of 10): there the node accelerations stay variables with h a_j = sum C Xd.
+        self.substitute_a = not self.free_phases
+        self.free_a = (
+            np.array([0] + ([m - 1] if m > d + 1 else [])) if self.substitute_a else np.arange(m)
+        )
+        self.C, self.D, self.B = coefficients(d, lay.scheme)
+        # Radau's last node is tau = 1: there z_k+1 *is* that node (one variable, no continuity
+        # row). The stage form keeps them apart (fatrop's x_k+1 must follow u_k).
+        self.shared_end = lay.scheme == "radau" and not stages
         v = Vars()
-        iz, itp, itau, iZ, ia = [], [], [], [], []
-        for _ in range(K):
-            iz.append(v.add(12))
+        iz, itp, itau, iZ, ia = [v.add(12)], [], [], [], []
+        for k in range(K):
+            if k and not self.shared_end:
+                iz.append(v.add(12))
             itp.append(v.add(n if stages else 0))
             itau.append(v.add(n))
             iZ.append(v.add(12, d).T)
-            ia.append(v.add(6, m).T)
-        iz.append(v.add(12))
+            ia.append(v.add(6, len(self.free_a)).T)
+            if self.shared_end:
+                iz.append(iZ[-1][-1])
+        if not self.shared_end:
+            iz.append(v.add(12))
         itp.append(v.add(n if stages else 0))
         self.ih = v.add(len(self.free_phases))
         self.iz, self.itau, self.itp = np.array(iz), np.array(itau), np.array(itp)
@@ -177,58 +199,80 @@ class NLP:
         self.IW, self.ih_xp = IW, ih_xp
         self.GI = np.vstack([IW, gi_h[None, :]])  # (nw, K), -1: a parameter, not in x
         self.nw = self.GI.shape[0]
-        ne_f = 12 * d + 6 * m + 12  # the interval function's equality rows
+        ne_f = (6 if self.substitute_a else 12) * d + 6 * m + 12  # interval function's equalities
         self.n_tp = n if self.stages else 0  # stage form: tp gap rows after the continuity rows
-        neq = ne_f + self.n_tp
-        self.neq_loc, self.nt_loc = neq, n * m
+        self.neq_loc, self.nt_loc = ne_f + self.n_tp, n * m
         self.clearance = self.robot.clearance_function(lay.clearance) if lay.clearance else None
         nc = len(self.clearance.labels) if self.clearance is not None else 0
         nf = 6 if lay.frequency else 0
-        # g is stage-ordered (what fatrop's structure detection needs): interval k owns rows
-        # k * nloc + (equalities, tensions, wire speeds, clearances, frequency pivots);
-        # periodicity rows come last
-        nloc = neq + 2 * self.nt_loc + nc * m + nf * m
-        base = nloc * np.arange(K)[:, None]
+        # rows of the interval function: equalities, tensions, wire speeds, clearances, pivots
+        o_t, o_v = ne_f, ne_f + n * m
+        o_c = o_v + n * m
+        o_f = o_c + nc * m
+        nF = o_f + nf * m
+        self.rows_f_local = o_f + np.arange(nf * m)
+        drop = np.zeros((nF, K), bool)
+        if self.shared_end:
+            drop[:12, :] = True  # continuity: z_k+1 is the last node itself
+            drop[o_v : o_v + n, 1:] = True  # wire speeds at tau = 0: the previous node's rows
+        GR, ig_tp, r = np.full((nF, K), -1), np.zeros((K, self.n_tp), int), 0
+        for k in range(K):  # g is stage-ordered (fatrop): interval k's rows, then the next's
+            keep = np.nonzero(~drop[:, k])[0]
+            n_cont = int(np.sum(keep < 12))
+            GR[keep[:n_cont], k] = r + np.arange(n_cont)
+            ig_tp[k] = r + n_cont + np.arange(self.n_tp)
+            GR[keep[n_cont:], k] = r + n_cont + self.n_tp + np.arange(keep.size - n_cont)
+            r += keep.size + self.n_tp
+        self.GR, self.ig_tp, self.nF = GR, ig_tp, nF  # GR: global row of each local row, or -1
+        self.ng = r + (12 if lay.periodic else 0)
+        eq = GR[:ne_f]
         self.ig_eq = np.concatenate(
-            [(base + np.arange(neq)).ravel(), K * nloc + np.arange(12 if lay.periodic else 0)]
+            [eq[eq >= 0], ig_tp.ravel(), r + np.arange(12 if lay.periodic else 0)]
         )
-        self.ig_t = (base + neq + np.arange(self.nt_loc)).reshape(K, m, n)
-        self.ig_v = (base + neq + self.nt_loc + np.arange(self.nt_loc)).reshape(K, m, n)
-        self.ig_c = (base + neq + 2 * self.nt_loc + np.arange(nc * m)).reshape(K, m, nc)
-        off_f = neq + 2 * self.nt_loc + nc * m
-        self.rows_f_local = off_f - self.n_tp + np.arange(nf * m)  # rows of the interval function
-        self.ig_f = (base + off_f + np.arange(nf * m)).reshape(K, m, nf)
-        self.ng = K * nloc + (12 if lay.periodic else 0)
-        self.ig_tag = [(k, "dynamics") for k in range(K) for _ in range(nloc)]
-        self.ig_tag += [(K - 1, "periodicity")] * (12 if lay.periodic else 0)
-        self.ig_tp = base + 12 + np.arange(self.n_tp)  # (K, n_tp) tp_{k+1} - tau_k rows
-        # (nloc - n_tp, K): global row of each row of the interval function
-        local = np.arange(nloc - self.n_tp)
-        self.GR = (base + np.where(local < 12, local, local + self.n_tp)).T
+        self.ig_eq.sort()
+
+        def rows(o: int, width: int) -> np.ndarray:
+            return GR[o : o + width * m].T.reshape(K, m, width).copy()  # not a view of GR
+
+        self.ig_t, self.ig_v = rows(o_t, n), rows(o_v, n)
+        if self.shared_end:  # the dropped wire-speed rows name their twins
+            self.ig_v[1:, 0] = self.ig_v[:-1, m - 1]
+        self.ig_c, self.ig_f = rows(o_c, nc), rows(o_f, nf)
+        self.ig_tag = [None] * self.ng
+        for k in range(K):
+            for i in np.concatenate([GR[GR[:, k] >= 0, k], ig_tp[k]]):
+                self.ig_tag[i] = (k, "dynamics")
+        for i in range(r, self.ng):
+            self.ig_tag[i] = (K - 1, "periodicity")
 
     def _interval_function(self, robot: Robot, lay: Layout) -> ca.Function:
         """``(w, V, t_ref) -> (g_local, effort)`` of one interval (SX).
 
-        ``w = (z_k, z_k+1, tau_k, vec Z_k, vec a_k, h)`` in the order of :attr:`GI`;
+        ``w = (z_k, z_k+1, tau_k, vec Z_k, vec a_k, h)`` in the order of :attr:`GI` (``a_k``
+        at the check points that are not collocation nodes: :attr:`free_a`);
         ``g_local = (continuity, collocation, residuals, tensions, wire speeds, clearances,
         frequency pivots)``; with the frequency rows ``t_ref`` carries ``omega_min^2`` last.
         """
         n, d, m = self.n, self.d, self.m
         C, D, B = self.C, self.D, self.B
         pf = point_function(robot, lay.wind, lay.aero_data)
-        w = ca.SX.sym("w", 24 + n + 12 * d + 6 * m + 1)
+        na = 6 * len(self.free_a)
+        w = ca.SX.sym("w", 24 + n + 12 * d + na + 1)
         V, tref = ca.SX.sym("V"), ca.SX.sym("tr", n + (1 if lay.frequency else 0))
         piv = pivot_function(robot) if lay.frequency else None
         z0, z1, tau = w[0:12], w[12:24], w[24 : 24 + n]
         o = 24 + n
         Zc = ca.reshape(w[o : o + 12 * d], 12, d)
-        A = ca.reshape(w[o + 12 * d : o + 12 * d + 6 * m], 6, m)
+        a_free = ca.reshape(w[o + 12 * d : o + 12 * d + na], 6, len(self.free_a))
         h = w[-1]
         Zall = ca.horzcat(z0, Zc)  # 12 x (d+1)
         dZ = ca.mtimes(Zall, ca.DM(C))  # 12 x d: h * derivative at the nodes
-        coll = ca.vertcat(
-            ca.vec(dZ[0:6, :] - h * Zc[6:12, :]), ca.vec(dZ[6:12, :] - h * A[:, 1 : d + 1])
-        )
+        coll = ca.vec(dZ[0:6, :] - h * Zc[6:12, :])
+        if self.substitute_a:
+            A = ca.horzcat(a_free[:, 0], dZ[6:12, :] / h, a_free[:, 1:])  # 6 x m, check points
+        else:
+            A = a_free
+            coll = ca.vertcat(coll, ca.vec(dZ[6:12, :] - h * A[:, 1 : d + 1]))
         states = [z0] + [Zc[:, j] for j in range(d)] + ([z1] if m > d + 1 else [])
         res, ts, lds, cs, fs, eff = [], [], [], [], [], 0
         for q, zq in enumerate(states):
@@ -275,10 +319,15 @@ class NLP:
 
         # values: g in global order = local rows scattered by GR (+ periodicity rows)
         gl, eff = loc["F"].map(K, "serial")(W, V, tref)
-        if self.stages:
-            gl = ca.vertcat(gl[:12, :], tp[:, 1:] - tau, gl[12:, :])
-        g_vals = ca.vertcat(ca.vec(gl), per)
-        ne_loc = K * (self.GR.shape[0] + self.n_tp)
+        # global rows gathered from the interval rows (column-major) and the tp gap rows
+        nF = self.nF
+        src = np.empty(self.ng - per.numel(), int)
+        kept = self.GR >= 0
+        src[self.GR[kept]] = (np.arange(nF)[:, None] + nF * np.arange(K)[None, :])[kept]
+        src[self.ig_tp.ravel()] = nF * K + np.arange(self.ig_tp.size)
+        parts = [ca.vec(gl)] + ([ca.vec(tp[:, 1:] - tau)] if self.stages else [])
+        g_vals = ca.vertcat(ca.vertcat(*parts)[src.tolist()], per)
+        ne_loc = src.size
         f = f_simple + wts[1] * ca.sum2(eff) / n
         self.nlp = {"x": x, "p": p, "f": f, "g": g_vals}
         self.time_fn = ca.Function("duration", [x, p], [T])
@@ -287,7 +336,7 @@ class NLP:
         jr, jc = loc["jac_rows"], loc["jac_cols"]
         R = self.GR[jr, :]  # (nnzJ, K)
         Cg = self.GI[jc, :]
-        keep = (Cg >= 0).ravel(order="F")
+        keep = ((Cg >= 0) & (R >= 0)).ravel(order="F")
         Rk, Ck = R.ravel(order="F")[keep], Cg.ravel(order="F")[keep]
         # constant entries: stage-form gap rows (+tp_k+1, -tau_k), periodicity (+z_K, -z_0)
         const_r, const_c, const_v = [np.zeros(0, int)], [np.zeros(0, int)], [np.zeros(0)]
@@ -327,7 +376,9 @@ class NLP:
         rows_all, cols_all = np.concatenate([rows, s_r]), np.concatenate([cols, s_c])
         uniq, pos, sr, sc = _ccs_index(nx, rows_all, cols_all)
         Hsp = ca.Sparsity.triplet(nx, nx, sr, sc)
-        lam = ca.reshape(lam_g[self.GR.ravel(order="F").tolist()], self.GR.shape[0], K)
+        # dropped local rows get a zero multiplier: their twin row carries the curvature
+        GRx = np.where(self.GR >= 0, self.GR, self.ng).ravel(order="F")
+        lam = ca.reshape(ca.vertcat(lam_g, 0)[GRx.tolist()], self.GR.shape[0], K)
         s_eff = lam_f * wts[1] / n
         hnz = loc["hess"].map(K, "serial")(W, V, tref, lam, s_eff)
         nL = len(rows)

@@ -166,11 +166,13 @@ def _rescaled(nlp: NLP, last: dict, p_new: np.ndarray) -> np.ndarray:
     r_phase = last["p"][:nf] / p_new[:nf]
     for j, ph in enumerate(nlp.fixed_phases):
         ratio[nlp.phase_of == ph] = r_phase[j]
-    x[nlp.iz[:-1, 6:]] *= ratio[:, None]
-    x[nlp.iz[-1, 6:]] *= ratio[-1]
-    x[nlp.iZ[:, :, 6:]] *= ratio[:, None, None]
-    x[nlp.ia] *= ratio[:, None, None] ** 2
-    return x
+    # one factor per variable (with Radau, z_k+1 and the last node are one variable)
+    f = np.ones_like(x)
+    f[nlp.iz[:-1, 6:]] = ratio[:, None]
+    f[nlp.iz[-1, 6:]] = ratio[-1]
+    f[nlp.iZ[:, :, 6:]] = ratio[:, None, None]
+    f[nlp.ia] = ratio[:, None, None] ** 2
+    return x * f
 
 
 def _axis_pose(sc: Scenario, angle: float) -> np.ndarray:
