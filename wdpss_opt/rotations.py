@@ -16,7 +16,8 @@ differences). Contents:
   inverse ``euler_rates`` (``att_dot = E^-1 omega``).
 * ``skew`` (``[w]x``), SO(3) ``so3_exp`` (Rodrigues) and ``so3_log`` (rotation vector).
 * ``rotation_angle`` (|log R|, atan2 form) and ``attack_angle`` (wind along +x), numpy.
-* ``wrap_angles`` to (-pi, pi].
+* ``wrap_angles`` to (-pi, pi]; ``wrap_angles_mod_sym``: the CasADi form of ``wrap_angles_np``
+  itself (same floating-point operations, bit-identical results).
 * ``inertia_about_point``: the parallel-axis theorem, inertia about a point offset from the
   centre of mass.
 """
@@ -50,6 +51,7 @@ __all__ = [
     "so3_exp_sym",
     "so3_log_np",
     "so3_log_sym",
+    "wrap_angles_mod_sym",
     "wrap_angles_np",
     "wrap_angles_sym",
 ]
@@ -253,6 +255,17 @@ def wrap_angles_sym(d) -> ca.SX:
     """Angles (rad) wrapped to (-pi, pi] by ``atan2(sin d, cos d)`` (CasADi, smooth away from
     pi; equal to :func:`wrap_angles_np` except exactly at +/-pi)."""
     return ca.atan2(ca.sin(d), ca.cos(d))
+
+
+def wrap_angles_mod_sym(d) -> ca.SX:
+    """Angles (rad) wrapped to [-pi, pi) by numpy's floor-mod rule ``(d + pi) mod 2 pi - pi``
+    (CasADi): the operations of :func:`wrap_angles_np` (``fmod``, then ``+ 2 pi`` when the
+    remainder is negative, as numpy's ``%`` does), so its results are bit-identical to the
+    numpy form's. Piecewise linear, derivative 1 away from the jumps at odd multiples of pi;
+    use :func:`wrap_angles_sym` where a smooth expression is wanted."""
+    two_pi = 2 * np.pi
+    m = ca.fmod(d + np.pi, two_pi)
+    return ca.if_else(m < 0, m + two_pi, m) - np.pi
 
 
 def inertia_about_point_np(inertia_c: np.ndarray, mass: float, c: np.ndarray) -> np.ndarray:

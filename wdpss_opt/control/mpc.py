@@ -15,6 +15,15 @@ Plan) or, if it has none, inverse dynamics + tension distribution at the middle 
 All linearisations are about the reference, not the measured state, so they are computed once at
 ``reset`` for the whole run (one mapped CasADi call) and each period only slices them.
 
+The chart of ``dq, dqd`` is the ``attitude`` option. ``"euler"`` (default): the Euler coordinates
+above, angle differences wrapped. ``"so3"``: ``dq = (p - p_r, phi)``, ``phi = log(R_r^T R)``
+(body-frame rotation vector), ``dqd = (v - v_r, eta)``, ``eta = R^T (omega - omega_r)`` (body
+rate error, rad/s), ``f`` the chart acceleration from the model's twist form; ``phi_dot = eta`` to
+first order, so the QP above (rows, sparsity pattern) is the same for both charts and only the
+CasADi Functions of :func:`_functions` differ (``docs/tracking.md``, "MPC on SO(3)"). Every
+nonlinear piece of a step is one of those Functions: ``lin``, ``eval``, ``tu``, ``error`` (the
+measured deviation ``dx_0``) and ``defect`` (reference defects, exact first stage).
+
 QP in ``z = (dx_0 .. dx_H, du_0 .. du_{H-1})``: ``min sum_k dx_k' Q dx_k + dx_H' P dx_H +
 du_k' R du_k`` subject to ``dx_0 = x_meas - x_ref,0`` (angles wrapped), the dynamics and the
 tension rows. P is the discrete LQR (DARE) cost of the first linearisation. The constraint matrix
@@ -54,12 +63,12 @@ from scipy.optimize import lsq_linear
 
 from ..errors import InputError
 from ..evaluators import FastFunction
-from ..rotations import wrap_angles_np
+from ..rotations import so3_exp_sym, so3_log_sym, wrap_angles_mod_sym, wrap_angles_np
 from ..signals import ControllerStatus
 from .base import Controller, ControllerOptionError, check_option, whole_option
 from .ctc import reference_actuation_many
 
-__all__ = ["MPC", "QPData", "QPUpdate", "QPUpdates"]
+__all__ = ["ATTITUDES", "MPC", "QPData", "QPUpdate", "QPUpdates"]
 
 _NX = 12
 
@@ -211,9 +220,51 @@ class QPUpdate:
         return ("l", "u", "Ax") if self.refreshed else ("l", "u")
 
 
-def _functions(robot) -> dict[str, ca.Function]:
-    """The MPC's linearisation Functions, built once per robot."""
-    return robot.derived("mpc_functions", lambda: _build_functions(robot))
+#: The attitude charts of the MPC's error state (the ``attitude`` option).
+ATTITUDES = ("euler", "so3")
+
+
+def _functions(robot, attitude: str = "euler") -> dict[str, ca.Function]:
+    """The MPC's CasADi Functions for one attitude chart, built once per robot and chart.
+
+    Every nonlinear piece of the MPC step is one of these (generated code relies on it):
+
+    * ``lin(X, Xd, tau, w) -> (Fq, Fqd, Fu, Tq, Tqd, Tu)``: Jacobians, at the reference state
+      ``(X, Xd)`` (Euler pose, m and rad; Euler rates) under ``tau`` (N) and the load ``w``, of
+      the chart acceleration (6) and of the plant tensions (n) with respect to the chart
+      coordinates ``dq`` (6), their rates ``dqd`` (6) and tau; dense, column-major.
+    * ``eval(X, Xd, tau, w) -> (f, t)``: Euler-form forward dynamics ``X_ddot`` and plant
+      tensions at a state (both charts: the tensions are what the MPC checks).
+    * ``tu(X, Xd, tau, w) -> Tu``: ``dt/dtau`` (n x n) at a state (the projection).
+    * ``error(X, Xd, Xr, Xdr) -> dx`` (12): the chart coordinates of the state ``(X, Xd)``
+      about the reference state ``(Xr, Xdr)``.
+    * ``defect(X, Xd, Xr0, Xdr0, Xr1, Xdr1, tau, w, a, dt) -> (dv, dq)``: the constant terms
+      of the velocity and position rows of one prediction step (period ``dt``, s) from grid k
+      (reference ``Xr0, Xdr0``) to k + 1 (``Xr1, Xdr1``) when the state at k is ``(X, Xd)``:
+      ``dv`` is the chart rate at k + 1 of one semi-implicit Euler step of the model from
+      ``(X, Xd)`` under ``tau``, minus the chart rate at k, minus ``dt a`` (``a``, 6: the
+      part of the chart acceleration the QP matrix already carries); ``dq`` is the reference's
+      own kinematic defect. At ``(X, Xd) = (Xr0, Xdr0)``, ``a = 0`` they are the reference
+      defects ``d^v_k``, ``d^q_k``; at the measured state with ``a = Fq dq_0 + Fqd dqd_0``,
+      ``dv`` is the exact first stage's ``d^v_0``.
+
+    ``attitude="euler"``: chart = Euler coordinates, ``dx = (X - Xr, Xd - Xdr)`` with the angles
+    wrapped to [-pi, pi) exactly as :func:`wrap_angles_pose`. ``attitude="so3"``: see
+    :func:`_build_so3` and ``docs/tracking.md`` ("MPC on SO(3)").
+    """
+    if attitude == "euler":
+        return robot.derived("mpc_functions", lambda: _build_functions(robot))
+    if attitude == "so3":
+        return robot.derived(("mpc_functions", "so3"), lambda: _build_so3(robot))
+    raise ControllerOptionError("attitude", f"must be one of {ATTITUDES}, got {attitude!r}")
+
+
+def _pose_sym(robot, X, Xd) -> tuple:
+    """``(p, R, v, omega)`` of an Euler state: position, rotation body -> fixed, velocity of
+    the reference point and the fixed-frame angular velocity ``E(att) att_dot``."""
+    f = robot.functions
+    R = f["rotation"](X)
+    return X[:3], R, Xd[:3], ca.mtimes(f["euler_rate_map"](X), Xd[3:])
 
 
 def _build_functions(robot) -> dict[str, ca.Function]:
@@ -250,12 +301,105 @@ def _build_functions(robot) -> dict[str, ca.Function]:
         ["X", "Xd", "tau", "w"],
         ["Tu"],
     )
-    return {"lin": lin, "eval": ev, "tu": tu}
+    # Euler chart: wrapped angle differences, exactly numpy's wrap_angles_pose.
+    Xr, Xdr = ca.SX.sym("Xr", 6), ca.SX.sym("Xdr", 6)
+    d = X - Xr
+    err = ca.Function(
+        "mpc_error",
+        [X, Xd, Xr, Xdr],
+        [ca.vertcat(d[:3], wrap_angles_mod_sym(d[3:]), Xd - Xdr)],
+        ["X", "Xd", "Xr", "Xdr"],
+        ["dx"],
+    )
+    Xr0, Xdr0, Xr1, Xdr1 = (ca.SX.sym(s, 6) for s in ("Xr0", "Xdr0", "Xr1", "Xdr1"))
+    acc, dt = ca.SX.sym("a", 6), ca.SX.sym("dt")
+    kin = Xr0 + dt * Xdr1 - Xr1
+    defect = ca.Function(
+        "mpc_defect",
+        [X, Xd, Xr0, Xdr0, Xr1, Xdr1, tau, w, acc, dt],
+        [
+            ca.densify(Xdr0 + dt * (f - acc) - Xdr1),
+            ca.densify(ca.vertcat(kin[:3], wrap_angles_mod_sym(kin[3:]))),
+        ],
+        ["X", "Xd", "Xr0", "Xdr0", "Xr1", "Xdr1", "tau", "w", "a", "dt"],
+        ["dv", "dq"],
+    )
+    return {"lin": lin, "eval": ev, "tu": tu, "error": err, "defect": defect}
 
 
-def _lin_function(robot) -> ca.Function:
-    """Jacobians of the forward dynamics and of the tensions in (X, Xd, tau), cached."""
-    return _functions(robot)["lin"]
+def _build_so3(robot) -> dict[str, ca.Function]:
+    """The SO(3) chart (``docs/tracking.md``, "MPC on SO(3)").
+
+    About a reference ``(p_r, R_r, v_r, omega_r)`` the state ``(p, R, v, omega)`` has the chart
+    coordinates ``dq = (p - p_r, phi)``, ``dqd = (v - v_r, eta)`` with
+
+        R = R_r exp([phi]x),   phi = log(R_r^T R)           (body-frame rotation vector, rad)
+        eta = R^T (omega - omega_r)                         (body-frame rate error, rad/s)
+
+    (left-invariant error ``R_r^T R``), for which ``d/dt exp([phi]x) = exp([phi]x) [eta]x``
+    exactly, so ``phi_dot = eta`` to first order: the position rows of the QP keep their
+    identity form. The chart acceleration is ``(a - a_r, R^T (omega_dot - omega_dot_r +
+    omega x omega_r))`` with the twist accelerations of the model's ``forward_dynamics_twist``;
+    ``(a_r, omega_dot_r)`` is the model's at the reference under the linearisation's tau, so
+    the Jacobians are those of the error dynamics about a trajectory of the model.
+    """
+    n = robot.n_wires
+    fdt = robot.functions["forward_dynamics_twist"]
+    base = _functions(robot, "euler")
+    X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
+    tau, w = ca.SX.sym("tau", n), ca.SX.sym("w", 6)
+    dq, dqd, u = ca.SX.sym("dq", 6), ca.SX.sym("dqd", 6), ca.SX.sym("u", n)
+    pr, Rr, vr, wr = _pose_sym(robot, X, Xd)
+    R = ca.mtimes(Rr, so3_exp_sym(dq[3:]))
+    om = wr + ca.mtimes(R, dqd[3:])
+    nud, t = fdt(pr + dq[:3], ca.reshape(R, 9, 1), vr + dqd[:3], om, u, w)
+    nud_r = fdt(pr, ca.reshape(Rr, 9, 1), vr, wr, tau, w)[0]
+    fc = ca.vertcat(nud[:3] - nud_r[:3], ca.mtimes(R.T, nud[3:] - nud_r[3:] + ca.cross(om, wr)))
+    jac = [ca.jacobian(e, v) for e in (fc, t) for v in (dq, dqd, u)]
+    jac = ca.substitute(jac, [dq, dqd, u], [ca.DM.zeros(6), ca.DM.zeros(6), tau])
+    lin = ca.Function(
+        "mpc_so3_lin",
+        [X, Xd, tau, w],
+        [ca.densify(o) for o in jac],
+        ["X", "Xd", "tau", "w"],
+        ["Fq", "Fqd", "Fu", "Tq", "Tqd", "Tu"],
+    )
+    # chart coordinates of a state about a reference state
+    Xr, Xdr = ca.SX.sym("Xr", 6), ca.SX.sym("Xdr", 6)
+    p, Rm, v, omega = _pose_sym(robot, X, Xd)
+    pr2, Rr2, vr2, wr2 = _pose_sym(robot, Xr, Xdr)
+    dx = ca.vertcat(
+        p - pr2, so3_log_sym(ca.mtimes(Rr2.T, Rm)), v - vr2, ca.mtimes(Rm.T, omega - wr2)
+    )
+    err = ca.Function(
+        "mpc_so3_error", [X, Xd, Xr, Xdr], [ca.densify(dx)], ["X", "Xd", "Xr", "Xdr"], ["dx"]
+    )
+    # one semi-implicit Euler step of the twist form from (X, Xd), in the charts at k and k + 1
+    Xr0, Xdr0, Xr1, Xdr1 = (ca.SX.sym(s, 6) for s in ("Xr0", "Xdr0", "Xr1", "Xdr1"))
+    acc, dt = ca.SX.sym("a", 6), ca.SX.sym("dt")
+    p0, R0, v0, w0 = _pose_sym(robot, Xr0, Xdr0)
+    p1, R1, v1, w1 = _pose_sym(robot, Xr1, Xdr1)
+    a = fdt(p, ca.reshape(Rm, 9, 1), v, omega, tau, w)[0]
+    om_n = omega + dt * a[3:]
+    R_n = ca.mtimes(so3_exp_sym(dt * om_n), Rm)
+    dv = ca.vertcat(
+        v0 + dt * (a[:3] - acc[:3]) - v1,
+        ca.mtimes(R_n.T, om_n - w1) - ca.mtimes(Rm.T, omega - w0) - dt * acc[3:],
+    )
+    dqk = ca.vertcat(p0 + dt * v1 - p1, so3_log_sym(ca.mtimes([R1.T, so3_exp_sym(dt * w1), R0])))
+    defect = ca.Function(
+        "mpc_so3_defect",
+        [X, Xd, Xr0, Xdr0, Xr1, Xdr1, tau, w, acc, dt],
+        [ca.densify(dv), ca.densify(dqk)],
+        ["X", "Xd", "Xr0", "Xdr0", "Xr1", "Xdr1", "tau", "w", "a", "dt"],
+        ["dv", "dq"],
+    )
+    return {"lin": lin, "eval": base["eval"], "tu": base["tu"], "error": err, "defect": defect}
+
+
+def _lin_function(robot, attitude: str = "euler") -> ca.Function:
+    """Jacobians of the chart acceleration and of the tensions (see :func:`_functions`)."""
+    return _functions(robot, attitude)["lin"]
 
 
 def _eval_function(robot) -> ca.Function:
@@ -303,6 +447,10 @@ class MPC(Controller):
         eps: OSQP absolute and relative tolerance; max_iter: OSQP iteration cap.
         lin_every: Jacobians are evaluated every lin_every periods along the reference and held
             in between (the reference moves little in a few ms); values and defects every period.
+        attitude: the chart of the error state, ``"euler"`` (Euler-angle differences, wrapped;
+            the model linearised in Euler coordinates) or ``"so3"`` (rotation vector
+            ``log(R_ref^T R)`` and body rate error ``R^T (omega - omega_ref)``, the model
+            linearised in that chart: no singularity at pitch +/-90 deg; ``docs/tracking.md``).
         solver_factory: called with no arguments once per ``reset`` to make the QP solver
             (default ``osqp.OSQP``); the object needs OSQP's ``setup``, ``update``,
             ``warm_start`` and ``solve(raise_error=False)``.
@@ -320,6 +468,7 @@ class MPC(Controller):
         max_iter: int = 400,
         lin_every: int = 5,
         solver_factory: Callable[[], Any] = osqp.OSQP,
+        attitude: str = "euler",
     ) -> None:
         super().__init__()
         if not callable(solver_factory):
@@ -340,6 +489,11 @@ class MPC(Controller):
         self.max_iter = whole_option("max_iter", max_iter, 1)
         self.iterations = 0
         self.lin_every = whole_option("lin_every", lin_every, 1)
+        if not isinstance(attitude, str) or attitude not in ATTITUDES:
+            raise ControllerOptionError(
+                "attitude", f"must be one of {', '.join(map(repr, ATTITUDES))}, got {attitude!r}"
+            )
+        self.attitude = attitude
         self.solver_factory = solver_factory
         self.last_update: QPUpdate | None = None
         self._qp: QPData | None = None
@@ -351,11 +505,14 @@ class MPC(Controller):
         self._lo = np.asarray(m.tension_min, float) + self.margin
         self._hi = np.asarray(m.tension_max, float) - self.margin
         K = int(np.ceil(self.reference.duration / dt)) + H + 2
+        self._fns = _functions(m, self.attitude)
         self._linearise(K)
         self._build_qp()
         self._K_lqr = self._lqr_gain()
-        self._eval = FastFunction(_eval_function(self.model))
-        self._eval_tu = FastFunction(_functions(self.model)["tu"])
+        self._eval = FastFunction(self._fns["eval"])
+        self._eval_tu = FastFunction(self._fns["tu"])
+        self._error = FastFunction(self._fns["error"])
+        self._defect = FastFunction(self._fns["defect"])
         self._z = self._y = None
         self._j_matrix = None
         self.last_update = None
@@ -369,15 +526,12 @@ class MPC(Controller):
         )
         self.reference_infeasible = int(np.sum(~ok))
         W = np.array([self._load(float(t), x, xd) for t, x, xd in zip(tk, Xr, Xdr, strict=True)])
-        n = self.n
-        f_all, t_all = (
-            np.asarray(o.full()).T
-            for o in _eval_function(m).map(K, "serial")(Xr.T, Xdr.T, U.T, W.T)
-        )
+        n, fns = self.n, self._fns
+        t_all = np.asarray(fns["eval"].map(K, "serial")(Xr.T, Xdr.T, U.T, W.T)[1].full()).T
         # Jacobians on a coarser grid (every lin_every periods), held in between.
         idx = np.arange(0, K, self.lin_every)
         Kc = idx.size
-        outs = _lin_function(m).map(Kc, "serial")(Xr[idx].T, Xdr[idx].T, U[idx].T, W[idx].T)
+        outs = fns["lin"].map(Kc, "serial")(Xr[idx].T, Xdr[idx].T, U[idx].T, W[idx].T)
         Fq, Fqd, Fu, Tq, Tqd, Tu = (np.asarray(o.full()) for o in outs)
 
         def blocks(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
@@ -389,11 +543,14 @@ class MPC(Controller):
         self._Fq, self._Fqd, self._Fu = blocks(Fq, 6, 6), blocks(Fqd, 6, 6), blocks(Fu, 6, n)
         self._Tq, self._Tqd, self._Tu = blocks(Tq, n, 6), blocks(Tqd, n, 6), blocks(Tu, n, n)
         self._tref = t_all
-        # reference defects of the discrete model
+        # reference defects of the discrete model, in the chart (last row: none)
         dv = np.zeros((K, 6))
         dq = np.zeros((K, 6))
-        dv[:-1] = Xdr[:-1] + dt * f_all[:-1] - Xdr[1:]
-        dq[:-1] = wrap_angles_pose(Xr[:-1] + dt * Xdr[1:] - Xr[1:])
+        a, b = Xr[:-1].T, Xdr[:-1].T
+        dv_k, dq_k = fns["defect"].map(K - 1, "serial")(
+            a, b, a, b, Xr[1:].T, Xdr[1:].T, U[:-1].T, W[:-1].T, np.zeros(6), dt
+        )
+        dv[:-1], dq[:-1] = np.asarray(dv_k.full()).T, np.asarray(dq_k.full()).T
         self._dv, self._dq = dv, dq
 
     def _build_qp(self) -> None:
@@ -463,7 +620,12 @@ class MPC(Controller):
             "eps_rel": self.eps,
             "max_iter": self.max_iter,
             "check_termination": 5,
+            # rho adapted on a fixed iteration interval (OSQP 1.x mode 1), stated explicitly:
+            # an interval of 0 lets OSQP choose it, and in the time-based mode from the setup
+            # time, which differs between this process and generated C; a fixed interval keeps
+            # Python and the generated solver on identical iterates (50: OSQP 1.1's default).
             "adaptive_rho": True,
+            "adaptive_rho_interval": 50,
         }
 
     def _assemble(self, j: int) -> None:
@@ -485,22 +647,32 @@ class MPC(Controller):
         self._coo[_NX + dyn.size :] = ten
 
     def _bounds(
-        self, j: int, dx0: np.ndarray, f0: np.ndarray | None = None, t0: np.ndarray | None = None
+        self,
+        j: int,
+        dx0: np.ndarray,
+        X: np.ndarray | None = None,
+        Xd: np.ndarray | None = None,
+        w: np.ndarray | None = None,
+        t0: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds for the window at grid j; f0, t0: forward dynamics and tensions at the
-        measured state under u_ref,j (exact first stage; None: the reference's own)."""
+        """Bounds for the window at grid j; X, Xd, w, t0: the measured state, the load and the
+        tensions there under u_ref,j (exact first stage; None: the reference's own)."""
         H = self.H
         s = slice(j, j + H)
         dv = self._dv[s].copy()
         tref = self._tref[s].copy()
-        if f0 is not None:
+        if X is not None:
             # Exact first stage: the matrix's stage-0 state blocks (grid jm) act on the fixed
             # dx_0; move their product to the right-hand side and put the exact values there.
             jm = j if self._j_matrix is None else self._j_matrix
             dq0, dqd0 = dx0[:6], dx0[6:]
             lin_f = self._Fq[jm] @ dq0 + self._Fqd[jm] @ dqd0
             lin_t = self._Tq[jm] @ dq0 + self._Tqd[jm] @ dqd0
-            dv[0] = self._Xdr[j] + self.dt * (f0 - lin_f) - self._Xdr[j + 1]
+            Xr, Xdr = self._Xr, self._Xdr
+            g = self._defect(
+                X, Xd, Xr[j], Xdr[j], Xr[j + 1], Xdr[j + 1], self._U[j], w, lin_f, self.dt
+            )
+            dv[0] = g[0]
             tref[0] = t0 - lin_t
         eq = np.concatenate([dv, self._dq[s]], axis=1).ravel()
         tl = (self._lo - tref).ravel()
@@ -531,15 +703,17 @@ class MPC(Controller):
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         j = min(int(round(t / self.dt)), self._Xr.shape[0] - self.H - 1)
         self._x_ref = self._Xr[j]
-        dx0 = np.r_[wrap_angles_pose(X - self._Xr[j]), Xd - self._Xdr[j]]
-        f0, t0 = (a.copy() for a in self._eval(X, Xd, self._U[j], self._load(t, X, Xd)))
+        Xr, Xdr = self._Xr, self._Xdr
+        dx0 = self._error(X, Xd, Xr[j], Xdr[j])[0].copy()
+        w = self._load(t, X, Xd)
+        t0 = self._eval(X, Xd, self._U[j], w)[1].copy()
         refresh = self._j_matrix is None or not (0 <= j - self._j_matrix < self.lin_every)
         if refresh:
             # Jacobians change every lin_every periods: refresh the matrix (and OSQP's
             # factorisation) then, with the blocks of the window starting now.
             self._assemble(j)
             self._j_matrix = j
-        lb, ub = self._bounds(j, dx0, f0, t0)
+        lb, ub = self._bounds(j, dx0, X, Xd, w, t0)
         lb.setflags(write=False)
         ub.setflags(write=False)
         Ax = wx = wy = None

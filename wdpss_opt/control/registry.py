@@ -44,7 +44,7 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     ),
     "mpc": ControllerEntry(
         MPC,
-        frozenset({"horizon", "q", "r", "margin", "eps", "max_iter", "lin_every"}),
+        frozenset({"horizon", "q", "r", "margin", "eps", "max_iter", "lin_every", "attitude"}),
         "linear time-varying MPC, tension limits hard",
     ),
     "feed-forward": ControllerEntry(FeedForward, frozenset(), "open-loop inverse dynamics"),
