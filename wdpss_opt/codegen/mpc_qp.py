@@ -392,7 +392,9 @@ def _render_header(qp: QPData, g: Geometry, settings: dict[str, Any]) -> str:
     return text
 
 
-def _render_makefile(names: list[str]) -> str:
+def _render_makefile(names: list[str], template_name: str = "mpc_qp.Makefile.in") -> str:
+    """A Makefile from ``template_name`` with OSQP's objects and headers among ``names``
+    (relative paths, OSQP's under ``osqp/``) filled in."""
     srcs = [n for n in names if n.startswith("osqp/") and n.endswith(".c")]
     heads = [n for n in names if n.startswith("osqp/") and n.endswith(".h")]
     objs = [s[:-2] + ".o" for s in srcs]
@@ -401,7 +403,7 @@ def _render_makefile(names: list[str]) -> str:
         return " \\\n\t".join(items)
 
     return (
-        template("mpc_qp.Makefile.in")
+        template(template_name)
         .replace("@@OSQP_OBJS@@", listing(objs))
         .replace("@@OSQP_HEADERS@@", listing(heads))
     )

@@ -46,6 +46,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="control rate of that MPC (Hz); default %(default)s",
     )
     p.add_argument(
+        "--mpc-step",
+        metavar="TRACKING",
+        default=None,
+        help="also write the whole MPC step in C for a tracking problem with an [mpc] table "
+        "(e.g. problems/track_paper.toml: its reference, rate and options; horizon from "
+        "--mpc-horizon if given) in OUTPUT/mpc_step",
+    )
+    p.add_argument(
         "--aero",
         nargs="?",
         const="",
@@ -70,10 +78,28 @@ def _aero(path: str | None):
     return AeroModel.from_file(path)
 
 
+def _tracking(path: str | None, robot):
+    """The tracking setup ``--mpc-step`` names (None: not asked), checked against the rig
+    before anything is written."""
+    if path is None:
+        return None
+    from ..codegen.common import geometry_digest
+    from ..studies import load_tracking
+
+    setup = load_tracking(path)
+    if geometry_digest(setup.controller_model().geometry) != geometry_digest(robot.geometry):
+        raise CodegenError(
+            f"--mpc-step {path}: its controller model is not the rig of the problem file "
+            "(geometry digests differ): give the tracking problem's geometry"
+        )
+    return setup
+
+
 def run(args: argparse.Namespace) -> int:
     if not str(args.output).strip():
         raise CodegenError("-o/--output: an empty folder name (give a folder, e.g. build/wdpss8)")
     robot = as_robot(args.problem)
+    tracking = _tracking(args.mpc_step, robot)
     pd = False if args.no_pd else pd_function(robot, args.kp, args.kv)
     result = generate(
         robot,
@@ -84,8 +110,14 @@ def run(args: argparse.Namespace) -> int:
         aero=_aero(args.aero),
     )
     mpc = result.mpc_qp
+    step = None
+    if tracking is not None:
+        from ..codegen.mpc_step import generate_mpc_step
+
+        step = generate_mpc_step(tracking, result.folder / "mpc_step", args.mpc_horizon)
     if args.build:
         logs = [build(result.folder)] + ([build(mpc.folder)] if mpc is not None else [])
+        logs += [build(step.folder)] if step is not None else []
         for log in logs:
             for line in log.warnings:
                 print(line)
@@ -100,8 +132,15 @@ def run(args: argparse.Namespace) -> int:
                 f"MPC QP (horizon {mpc.horizon}: {mpc.n} variables, {mpc.m} rows): "
                 f"{len(mpc.files)} files in {mpc.folder}"
             )
+        if step is not None:
+            print(
+                f"MPC step (horizon {step.horizon}, {step.n_grid} reference points): "
+                f"{len(step.files)} files in {step.folder}"
+            )
         if args.build:
             print(f"built {result.folder / 'example'} and {result.folder / 'libwdpss.a'}")
             if mpc is not None:
                 print(f"built {mpc.driver} and {mpc.folder / 'libmpcqp.a'}")
+            if step is not None:
+                print(f"built {step.driver} and {step.folder / 'libmpcstep.a'}")
     return 0

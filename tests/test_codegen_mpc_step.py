@@ -1,0 +1,254 @@
+"""The whole MPC step in C (wdpss_opt.codegen.mpc_step) = the Python MPC, closed loop.
+
+The MPC (H = 10, the ``[mpc]`` options of ``problems/track_paper.toml``) tracks the paper's
+sweep on the paper rig; the run starts 1 cm / 1 deg off the reference and lasts 0.3 s. The
+Python MPC runs the loop against the Python plant (``wdpss_opt.sim.simulate``); the C step,
+generated from an MPC reset the same way, runs the same loop through the driver's pipe
+(:class:`CMpcController`), and replays the Python run's measurements in one batch. The forces
+must agree to 1e-8 N in every period. The fallback (OSQP stopped after one iteration: last
+iterate projected on the tension limits) is compared with a Python MPC with ``max_iter=1``. The
+folder is generated and built once per module (``-O2``; CasADi's Jacobians at ``-O0``, see the
+Makefile).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from conftest import PROBLEMS
+
+from wdpss_opt.codegen import build
+from wdpss_opt.codegen.mpc_step import (
+    CMpcController,
+    run_mpc_step,
+    simulate_mpc_step,
+    write_mpc_step,
+)
+from wdpss_opt.control.mpc import MPC
+from wdpss_opt.errors import InputError
+from wdpss_opt.signals import ControllerStatus
+from wdpss_opt.sim import simulate
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("cc") is None or shutil.which("make") is None,
+    reason="the generated MPC step needs a C compiler (cc) and make on PATH",
+)
+
+H = 10
+DURATION = 0.3
+OFFSET = np.r_[0.01, -0.01, 0.005, np.radians([1.0, -1.0, 0.5])]
+TOL = 1e-8  # N
+
+
+class Recorder:
+    """A controller that forwards to ``inner`` and records what it saw and returned."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.rows = inner, inner.name, []
+
+    def reset(self, *args, **kw):
+        self.inner.reset(*args, **kw)
+
+    def step(self, t, X, Xd):
+        tau = self.inner.step(t, X, Xd)
+        self.rows.append((t, np.array(X), np.array(Xd), np.array(tau), self.inner.status))
+        return tau
+
+    @property
+    def status(self):
+        return self.inner.status
+
+    def arrays(self):
+        t, X, Xd, tau, st = zip(*self.rows, strict=True)
+        return np.array(t), np.array(X), np.array(Xd), np.array(tau), list(st)
+
+
+def _run(setup, ctrl):
+    X0 = setup.reference.sample(0.0)[0] + OFFSET
+    return simulate(
+        setup.plant,
+        ctrl,
+        setup.reference,
+        DURATION,
+        rate=setup.rate,
+        substeps=setup.substeps,
+        controller_model=setup.controller_model(),
+        X0=X0,
+        Xd0=np.zeros(6),
+        clearances=False,
+    )
+
+
+@pytest.fixture(scope="module")
+def gen(tmp_path_factory):
+    from wdpss_opt.studies import load_tracking
+
+    setup = load_tracking(PROBLEMS / "track_paper.toml")
+    opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}
+    mpc = MPC(horizon=H, **opts)
+    py = Recorder(mpc)
+    sim_py = _run(setup, py)  # resets the MPC with the controller model, reference and rate
+    folder = tmp_path_factory.mktemp("mpcstep") / "mpc_step"
+    res = write_mpc_step(mpc, folder)  # from the MPC's state at reset (qp_data, table)
+    log = build(folder, ("-j2", "all", "mpc_step_driver_malloc"))
+    return SimpleNamespace(
+        setup=setup, opts=opts, mpc=mpc, py=py, sim_py=sim_py, res=res, log=log, folder=folder
+    )
+
+
+def test_build_is_clean_and_files_are_there(gen):
+    assert gen.log.warnings == []
+    for name in (
+        "mpc_step.c",
+        "mpc_step.h",
+        "mpc_step_lin.c",
+        "mpc_step_model.c",
+        "mpc_step_driver.c",
+        "reference.bin",
+        "osqp/wdpss_mpc_workspace.c",
+    ):
+        assert (gen.folder / name).is_file(), name
+    assert gen.res.n_grid * (12 + 8 + 6) * 8 == (gen.folder / "reference.bin").stat().st_size
+    strict = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wshadow", "-Werror", "-fsyntax-only"]
+    inc = ["-I.", "-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
+    for name in ("mpc_step.c", "mpc_step_driver.c", "mpc_step_data.c"):
+        subprocess.run(["cc", *strict, *inc, name], cwd=gen.folder, check=True)
+
+
+def test_closed_loop_through_the_pipe_matches_python(gen):
+    c = CMpcController(gen.res)
+    try:
+        sim_c = _run(gen.setup, c)
+    finally:
+        c.close()
+    assert c._proc is None
+    assert sim_c.info["stop_reason"] == "complete"
+    assert sim_c.tau.shape == gen.sim_py.tau.shape
+    diff = np.abs(sim_c.tau - gen.sim_py.tau).max()
+    assert diff < TOL, diff
+    assert np.abs(sim_c.X - gen.sim_py.X).max() < 1e-10
+    assert list(sim_c.status) == list(gen.sim_py.status)
+    assert len(c.step_ns) == len(sim_c.t)
+
+
+def test_simulate_mpc_step_runs_the_tracking_problem(gen):
+    X0 = gen.setup.reference.sample(0.0)[0] + OFFSET
+    sim_c = simulate_mpc_step(gen.res, gen.setup, 0.05, X0=X0, Xd0=np.zeros(6), clearances=False)
+    assert np.abs(sim_c.tau - gen.sim_py.tau[: len(sim_c.t)]).max() < TOL
+
+
+def test_replay_of_the_python_run_matches(gen):
+    t, X, Xd, tau, status = gen.py.arrays()
+    run = run_mpc_step(gen.res, t, X, Xd)
+    assert np.abs(run.tau - tau).max() < TOL
+    assert np.all(run.rc == 0) and all(s is ControllerStatus.OK for s in status)
+    # refresh periods as Python's qp_updates says: the first step, then every lin_every
+    j = run.grid_index
+    assert run.refreshed[0] == 1
+    assert np.array_equal(np.nonzero(run.refreshed)[0], np.nonzero(j % gen.mpc.lin_every == 0)[0])
+
+
+def test_fallback_when_the_qp_is_not_solved(gen):
+    """OSQP stopped after one iteration: the last iterate projected on the exact tension
+    limits, in C as in Python (MPC with max_iter=1). The times jump back (a refresh) and run
+    past the reference's end (the grid index held at its last window); one measured yaw is
+    off by a whole turn (the error wraps it)."""
+    setup = gen.setup
+    mpc = MPC(horizon=H, **gen.opts, max_iter=1)
+    mpc.reset(setup.controller_model(), setup.reference, 1.0 / setup.rate)
+    rng = np.random.default_rng(3)
+    dur = setup.reference.duration
+    T = np.r_[
+        2.0 + np.arange(14) * 1e-3, 1.5 + np.arange(8) * 1e-3, dur + 0.01 + np.arange(8) * 1e-3
+    ]
+    Xs, Xds, taus, st = [], [], [], []
+    for k, t in enumerate(T):
+        X, Xd, _, _ = setup.reference.sample(min(t, dur))
+        X = X + np.r_[rng.normal(0, 5e-3, 3), np.radians(rng.normal(0, 3, 3))]
+        X[5] += 2 * np.pi if k == 5 else 0.0
+        Xd = Xd + np.r_[rng.normal(0, 5e-2, 3), np.radians(rng.normal(0, 10, 3))]
+        taus.append(mpc.step(t, X, Xd))
+        st.append(mpc.status)
+        Xs.append(X)
+        Xds.append(Xd)
+    run = run_mpc_step(gen.res, T, np.array(Xs), np.array(Xds), max_iter=1)
+    assert all(s is ControllerStatus.QP_NOT_SOLVED for s in st)
+    assert np.all(run.rc == 1)  # MPC_STEP_QP_NOT_SOLVED
+    assert np.all(run.iterations == 1)
+    assert np.abs(run.tau - np.array(taus)).max() < TOL
+    # the projection was needed somewhere, and the limits hold at the measured states
+    lo = gen.mpc.model.tension_min + gen.mpc.margin
+    hi = gen.mpc.model.tension_max - gen.mpc.margin
+    zero = np.zeros(6)
+    t_c = np.array(
+        [mpc._eval(x, xd, u, zero)[1] for x, xd, u in zip(Xs, Xds, run.tau, strict=True)]
+    )
+    assert np.all(t_c >= lo - 1e-6) and np.all(t_c <= hi + 1e-6)
+    K = mpc._U.shape[0]
+    u_ref = np.array([mpc._U[min(int(round(t / mpc.dt)), K - H - 1)] for t in T])
+    assert run.grid_index[-1] == K - H - 1 and np.all(run.refreshed[[0, 14]] == 1)
+    assert np.any(np.abs(run.tau - u_ref).max(axis=1) > 0)
+
+
+def test_bad_input_names_the_field(gen):
+    t, X, Xd, _, _ = gen.py.arrays()
+    t, X, Xd = t[:3].copy(), X[:3].copy(), Xd[:3].copy()
+    Xd[1, 4] = np.nan
+    with pytest.raises(InputError, match="record 1: Xd"):
+        run_mpc_step(gen.res, t, X, Xd)
+    raw = run_mpc_step(gen.res, t, X, Xd, check=False)
+    assert raw.rc.tolist() == [0, -1, 0] and raw.bad_field[1] == 3  # MPC_STEP_FIELD_XD
+    t[2] = -1.0
+    with pytest.raises(InputError, match="record 2: t"):
+        run_mpc_step(gen.res, t, X, np.nan_to_num(Xd))
+    with pytest.raises(InputError, match="X must have shape"):
+        run_mpc_step(gen.res, t, X[:, :5], Xd)
+    w = np.zeros((3, 6))
+    w[0, 0] = np.inf
+    with pytest.raises(InputError, match="record 0: w"):
+        run_mpc_step(gen.res, t[:2], X[:2], Xd[:2], w[:2])
+
+
+def test_no_allocation_in_the_step(gen):
+    t, X, Xd, _, _ = gen.py.arrays()
+    rec = np.hstack([t[:40, None], X[:40], Xd[:40], np.zeros((40, 6))])
+    rec = np.vstack([rec, np.r_[-1e300, np.zeros(18)]])  # the counter's self-test record
+    proc = subprocess.run(
+        [str(gen.folder / "mpc_step_driver_malloc"), str(gen.res.table)],
+        input=rec.tobytes(),
+        capture_output=True,
+        check=True,
+    )
+    assert proc.stderr.decode().strip() == "records 41 allocations 2"
+    out = subprocess.run(
+        ["nm", "-u", str(gen.folder / "libmpcstep.a")], capture_output=True, text=True
+    ).stdout
+    assert not {"malloc", "calloc", "realloc", "free"} & set(out.split())
+
+
+def test_deterministic_and_bad_table(gen, tmp_path):
+    res2 = write_mpc_step(gen.mpc, tmp_path / "again")
+    for name in gen.res.files:
+        assert (tmp_path / "again" / name).read_bytes() == (gen.folder / name).read_bytes(), name
+    (tmp_path / "short.bin").write_bytes(b"\0" * 80)
+    proc = subprocess.run(
+        [str(gen.res.driver), str(tmp_path / "short.bin")], capture_output=True, text=True
+    )
+    assert proc.returncode == 2 and "is not a reference table" in proc.stderr
+    assert res2.n_grid == gen.res.n_grid
+
+
+def test_cli_refuses_a_tracking_problem_of_another_rig(tmp_path, capsys):
+    from conftest import LITERAL
+
+    from wdpss_opt.cli import main
+
+    out = tmp_path / "x"
+    args = ["codegen", str(LITERAL), "-o", str(out), "--mpc-step"]
+    assert main([*args, str(PROBLEMS / "track_paper.toml")]) == 2
+    assert "controller model is not the rig" in capsys.readouterr().err
+    assert not out.exists()  # refused before anything was written
