@@ -60,7 +60,8 @@ def build(scenario: str, tmp: Path) -> dict:
     target = shipped_library(info.digest)
     if Path(info.library) != target:
         SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(info.library, target)
+        for suffix in (".npz", ".so"):  # the derivative patterns, then the library
+            shutil.copyfile(Path(info.library).with_suffix(suffix), target.with_suffix(suffix))
     print(f"{scenario}: {target.name} ({info.source}, {target.stat().st_size / 1e6:.1f} MB)")
     return {
         "file": target.name,
@@ -92,8 +93,8 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory(prefix="wdpss_kernels_") as tmp:
         entries = [build(s, Path(tmp)) for s in SHAPES]
     keep = {e["file"] for e in entries}
-    for old in SHIPPED_DIR.glob("interval_*.so"):
-        if old.name not in keep:
+    for old in [*SHIPPED_DIR.glob("interval_*.so"), *SHIPPED_DIR.glob("interval_*.npz")]:
+        if old.with_suffix(".so").name not in keep:
             old.unlink()
             print(f"removed {old.name}")
     (SHIPPED_DIR / MANIFEST).write_text(json.dumps(entries, indent=2) + "\n")

@@ -28,9 +28,12 @@ import sys
 import tomllib
 from pathlib import Path
 
+import casadi
 import numpy as np
 import pytest
 from conftest import ROOT
+
+from wdpss_opt.planning.compiled import platform_tag
 
 pytestmark = pytest.mark.slow
 
@@ -156,6 +159,10 @@ def _check_plan_sweep(out: str, work: Path) -> None:
     assert round(_number(r"tension: peak ([\d.]+) N", out), 1) == 125.9  # README
     assert round(_number(r"minimum ([\d.]+) N", out), 1) == 54.2  # README
     assert "limits 1..200 N" in out
+    # the fresh install plans with the compiled kernels shipped in the wheel (no compile step)
+    manifest = json.loads((ROOT / "wdpss_opt/data/kernels/kernels.json").read_text())
+    if any(e["casadi"] == casadi.__version__ and e["platform"] == platform_tag() for e in manifest):
+        assert "(shipped compiled kernels)" in out
     _png(work / "sweep_paper.png")
 
 

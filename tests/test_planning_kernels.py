@@ -35,7 +35,8 @@ def _no_env(monkeypatch):
 def test_manifest_lists_existing_libraries():
     assert {e["scenario"] for e in ENTRIES} >= {"problems/sweep_paper.toml"}
     for e in ENTRIES:
-        assert (compiled.SHIPPED_DIR / e["file"]).is_file(), e["file"]
+        lib = compiled.SHIPPED_DIR / e["file"]
+        assert lib.is_file() and lib.with_suffix(".npz").is_file(), e["file"]
         assert e["file"] == f"interval_{e['digest']}-{e['platform']}.so"
 
 
@@ -51,6 +52,8 @@ def test_shipped_kernels_are_current_and_exact(entry):
     )
     shipped = NLP(sc.robot, lay, compile=None).local
     assert shipped["kernels"].source == "shipped"
+    for k in ("jac_rows", "jac_cols", "hess_rows", "hess_cols"):  # the sidecar's patterns
+        np.testing.assert_array_equal(shipped[k], sx[k])
     assert shipped["kernels"].library == str(compiled.SHIPPED_DIR / entry["file"])
     rng = np.random.default_rng(3)
     w = sc.robot.home.mean() + 0.1 * rng.standard_normal(sx["F"].size1_in(0))

@@ -176,10 +176,17 @@ def _summary(sc, p, plot, out) -> None:
     print(
         f"  solver: {st['solver']} {st['status']}, {st['iterations']} iterations, solve "
         f"{st['solve_time']:.2f} s, build {st['build_time']:.2f} s"
-        f"{' (compiled)' if st.get('compiled') else ''}; {st['intervals']} intervals, "
+        f"{_kernels(st)}; {st['intervals']} intervals, "
         f"degree {st['degree']} {st['scheme']}"
     )
     if out:
         print(f"  plan: {out}")
     if plot is not None:
         print(f"  plot: {plot}")
+
+
+def _kernels(stats: dict) -> str:
+    """How the interval derivatives were evaluated (see wdpss_opt.planning.compiled)."""
+    what = {"shipped": "shipped compiled kernels", "cache": "cached compiled kernels"}
+    what["compiled"] = f"kernels compiled now in {stats.get('compile_time', 0.0):.0f} s"
+    return f" ({what[stats['kernels']]})" if stats.get("kernels") in what else ""

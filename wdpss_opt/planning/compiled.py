@@ -34,10 +34,12 @@ import subprocess
 import sysconfig
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 CFLAGS = ["-O1", "-fPIC", "-shared"]
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "data" / "kernels"
@@ -69,12 +71,19 @@ def platform_tag() -> str:
     return sysconfig.get_platform().replace(".", "_")
 
 
-def digest(fns: dict[str, ca.Function]) -> str:
-    """Hash of the functions' serialised form and the compiler flags (20 hex digits)."""
+def digest(F: ca.Function, keep, recipe: str) -> str:
+    """Hash (20 hex digits) of the interval function's C code, the rows given curvature, the
+    source of the recipe that differentiates it, the compiler flags and CasADi's version.
+
+    The C code, not ``F.serialize()``: serialising also writes the derivative functions CasADi
+    caches inside F's B-spline nodes once anything differentiated them, so the same F would
+    hash differently before and after a first solve."""
+    cg = ca.CodeGenerator("interval.c", {"with_header": False})
+    cg.add(F)
     h = hashlib.sha256()
-    for k in sorted(fns):
-        h.update(fns[k].serialize().encode())
-    h.update(" ".join(CFLAGS).encode())
+    for part in (cg.dump(), np.asarray(keep, bool).tobytes(), recipe, " ".join(CFLAGS)):
+        h.update(part if isinstance(part, bytes) else part.encode())
+    h.update(ca.__version__.encode())
     return h.hexdigest()[:20]
 
 
@@ -87,48 +96,57 @@ def _compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
 
-def _load(fns: dict[str, ca.Function], lib: Path) -> dict[str, ca.Function] | None:
+NAMES = {"F": "interval", "jac": "interval_jac", "grad": "interval_grad", "hess": "interval_hess"}
+
+
+def _load(lib: Path) -> tuple[dict[str, ca.Function], dict[str, np.ndarray]] | None:
+    """The library's functions and the derivative patterns saved beside it, or None."""
     try:
-        return {k: ca.external(fns[k].name(), str(lib)) for k in sorted(fns)}
-    except RuntimeError:
+        with np.load(lib.with_suffix(".npz")) as z:
+            patterns = {k: z[k].astype(np.int64) for k in z.files}
+        return {k: ca.external(name, str(lib)) for k, name in NAMES.items()}, patterns
+    except (OSError, RuntimeError, ValueError, KeyError):
         return None
 
 
 def maybe_compile(
-    fns: dict[str, ca.Function], compile: bool | None
-) -> tuple[dict[str, ca.Function], KernelInfo]:
-    """The functions, from a shipped, cached or new library where allowed (see the module
-    docstring), and how they are evaluated."""
+    F: ca.Function,
+    keep,
+    make: Callable[[], tuple[dict[str, ca.Function], dict[str, np.ndarray]]],
+    recipe: str,
+    compile: bool | None,
+) -> tuple[dict[str, ca.Function], dict[str, np.ndarray], KernelInfo]:
+    """The interval functions and their patterns: from a shipped or cached library where
+    allowed (see the module docstring), else ``make()`` (SX), compiled first if asked."""
     env = os.environ.get("WDPSS_OPT_COMPILE")
     if compile is None and env is not None:
         compile = env.strip() not in ("0", "false", "no", "")
-    dig = digest(fns)
-    if compile is False:
-        return dict(fns), KernelInfo(digest=dig)
-    shipped = shipped_library(dig)
-    if shipped.exists() and (out := _load(fns, shipped)) is not None:
-        return out, KernelInfo("shipped", 0.0, str(shipped), dig)
+    dig = digest(F, keep, recipe)
+    if compile is not False:
+        for lib, source in (
+            (shipped_library(dig), "shipped"),
+            (cache_dir() / f"interval_{dig}.so", "cache"),
+        ):
+            if lib.exists() and (found := _load(lib)) is not None:
+                return found[0], found[1], KernelInfo(source, 0.0, str(lib), dig)
+    fns, patterns = make()
+    cc = _compiler()
+    if not compile or cc is None:
+        return dict(fns), patterns, KernelInfo(digest=dig)
     lib = cache_dir() / f"interval_{dig}.so"
-    source, compile_time = "cache", 0.0
-    if not lib.exists():
-        cc = _compiler()
-        if cc is None or compile is None:
-            return dict(fns), KernelInfo(digest=dig)
-        t0 = time.perf_counter()
-        if not _build(fns, sorted(fns), lib, cc):
-            return dict(fns), KernelInfo(digest=dig)
-        source, compile_time = "compiled", time.perf_counter() - t0
-    out = _load(fns, lib)
-    if out is None:
-        return dict(fns), KernelInfo(digest=dig)
-    return out, KernelInfo(source, compile_time, str(lib), dig)
+    t0 = time.perf_counter()
+    if not _build(fns, lib, cc, patterns) or (found := _load(lib)) is None:
+        return dict(fns), patterns, KernelInfo(digest=dig)
+    return found[0], found[1], KernelInfo("compiled", time.perf_counter() - t0, str(lib), dig)
 
 
-def _build(fns: dict[str, ca.Function], names: list[str], lib: Path, cc: str) -> bool:
+def _build(
+    fns: dict[str, ca.Function], lib: Path, cc: str, patterns: dict[str, np.ndarray]
+) -> bool:
     lib.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="wdpss_cg_") as tmp:
         cg = ca.CodeGenerator("interval_fns.c", {"with_header": False})
-        for k in names:
+        for k in sorted(fns):
             cg.add(fns[k])
         cg.generate(tmp + os.sep)
         out = Path(tmp) / (lib.name + ".part")
@@ -141,5 +159,9 @@ def _build(fns: dict[str, ca.Function], names: list[str], lib: Path, cc: str) ->
             )
         except (OSError, subprocess.SubprocessError):
             return False
-        os.replace(out, lib)  # atomic: concurrent workers never load a half-written file
+        side = Path(tmp) / "patterns.npz"
+        np.savez(side, **patterns)
+        # atomic: concurrent workers never load a half-written file; the patterns go first
+        os.replace(side, lib.with_suffix(".npz"))
+        os.replace(out, lib)
     return True

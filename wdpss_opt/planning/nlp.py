@@ -39,6 +39,7 @@ t_ref, the weights) or a bound (angles, references, limits), so re-solving never
 
 from __future__ import annotations
 
+import inspect
 import time
 from pathlib import Path
 
@@ -482,23 +483,41 @@ def local_derivatives(
     compile: bool | None = None,
     no_curvature: np.ndarray | None = None,
 ) -> dict:
-    """Per-interval value, Jacobian, effort gradient and Lagrangian Hessian (SX Functions).
+    """Per-interval value, Jacobian, effort gradient and Lagrangian Hessian.
 
-    Returned with the (row, col) pattern of the Jacobian and of the Hessian's upper triangle;
-    compiled to C and cached on disk per ``compile`` (see :mod:`.compiled`). Rows listed in
-    ``no_curvature`` (local indices) enter the Hessian without their second derivatives (their
-    multipliers are ignored there: a Gauss-Newton treatment of those rows).
+    Returned with the (row, col) pattern of the Jacobian and of the Hessian's upper triangle,
+    from a shipped or cached compiled library when there is one for exactly these functions
+    (then nothing is differentiated symbolically here), else as SX Functions, compiled first if
+    ``compile`` says so (see :mod:`.compiled`). Rows listed in ``no_curvature`` (local indices)
+    enter the Hessian without their second derivatives (their multipliers are ignored there: a
+    Gauss-Newton treatment of those rows).
     """
     from .compiled import maybe_compile
 
+    keep = np.ones(n_rows, bool)
+    if no_curvature is not None:
+        keep[np.asarray(no_curvature, int)] = False
+    out, patterns, info = maybe_compile(
+        F,
+        keep,
+        lambda: derivative_functions(F, keep),
+        inspect.getsource(derivative_functions),
+        compile,
+    )
+    out["F"] = F  # values stay SX: casadi may differentiate them (e.g. final multipliers)
+    out["compiled"], out["compile_time"], out["kernels"] = info.compiled, info.compile_time, info
+    out.update(patterns)
+    return out
+
+
+def derivative_functions(F: ca.Function, keep: np.ndarray) -> tuple[dict, dict]:
+    """The interval's SX derivative Functions and their patterns (rows with ``keep`` False get
+    no curvature). Its source text is part of the kernels' hash: edit it and they are rebuilt."""
     w, V, tref = F.sx_in()
     g, eff = F(w, V, tref)
     J = ca.jacobian(g, w)
     jr, jc = J.sparsity().get_triplet()
-    lam, s = ca.SX.sym("lam", n_rows), ca.SX.sym("s")
-    keep = np.ones(n_rows, bool)
-    if no_curvature is not None:
-        keep[np.asarray(no_curvature, int)] = False
+    lam, s = ca.SX.sym("lam", keep.size), ca.SX.sym("s")
     rows = np.nonzero(keep)[0].tolist()
     L = ca.dot(lam[rows], g[rows]) + s * eff
     H = ca.triu(ca.hessian(L, w)[0])
@@ -509,13 +528,8 @@ def local_derivatives(
         "grad": ca.Function("interval_grad", [w, V, tref], [eff, ca.gradient(eff, w)]),
         "hess": ca.Function("interval_hess", [w, V, tref, lam, s], [ca.vertcat(*H.nonzeros())]),
     }
-    out, info = maybe_compile(fns, compile)
-    out["F"] = F  # values stay SX: casadi may differentiate them (e.g. final multipliers)
-    out["compiled"], out["compile_time"], out["kernels"] = info.compiled, info.compile_time, info
-    out.update(
-        jac_rows=np.array(jr), jac_cols=np.array(jc), hess_rows=np.array(hr), hess_cols=np.array(hc)
-    )
-    return out
+    patterns = {"jac_rows": jr, "jac_cols": jc, "hess_rows": hr, "hess_cols": hc}
+    return fns, {k: np.asarray(v, dtype=np.int64) for k, v in patterns.items()}
 
 
 def solver_options(

@@ -137,6 +137,7 @@ class Planner:
             "objective": float(res["f"]),
             "warm": bool(warm),
             "compiled": nlp.local["compiled"],
+            "kernels": nlp.local["kernels"].source,  # shipped | cache | compiled | sx
             "compile_time": nlp.local["compile_time"],
             "n_variables": nlp.nx,
             "n_constraints": nlp.ng,

@@ -1,0 +1,94 @@
+"""Where the planner's time goes on the paper sweep: build, cold and warm solves, IPOPT's split.
+
+One process, in this order: the NLP with CasADi's SX virtual machine (``compile=False``), the
+NLP with the compiled kernels shipped in the package (the default), IPOPT's own timing
+statistics of a cold solve with the kernels, and, with ``--fatrop``, fatrop against IPOPT on the
+stage form at 30 intervals. Wall and process CPU seconds are both printed: on a shared machine
+the CPU time is the steadier of the two. Used for docs/planning.md, "Where the time goes"::
+
+    python scripts/planner_timing.py            # about 30 s on an idle 2-core machine
+    python scripts/planner_timing.py --fatrop   # + fatrop (its build alone is about 25 s)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from wdpss_opt.planning import Planner
+from wdpss_opt.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _timed(fn):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w, time.process_time() - c
+
+
+def case(sc, label: str, **kw) -> None:
+    pl, bw, bc = _timed(lambda: Planner(sc, **kw))
+    cold, cw, cc = _timed(lambda: pl.solve(warm=False))
+    warm, ww, wc = _timed(lambda: pl.solve(sc.replace({"sweep.rate": 0.16}), warm=True))
+    st = cold.stats
+    print(
+        f"{label:34s} build {bw + st['build_time']:5.2f} s | cold {cw:5.2f} s wall "
+        f"{cc:5.2f} s cpu, {st['iterations']:3d} it | warm {ww:5.2f} s wall {wc:5.2f} s cpu, "
+        f"{warm.stats['iterations']:3d} it | {st['n_variables']} variables, "
+        f"{st['n_constraints']} rows, kernels: {st['kernels']}"
+    )
+
+
+def ipopt_split(sc) -> None:
+    """IPOPT's timing statistics (CPU seconds) of a cold solve with the default kernels."""
+    pl = Planner(sc)
+    pl.solve(warm=False)
+    sc.solver.options.update(print_timing_statistics="yes", print_level=5)
+    tmp = Path(tempfile.mkstemp(suffix=".txt")[1])
+    fd = os.dup(1)
+    with open(tmp, "w") as f:
+        sys.stdout.flush()
+        os.dup2(f.fileno(), 1)  # IPOPT prints from C, below Python's sys.stdout
+        try:
+            pl.solve(warm=False)
+        finally:
+            os.dup2(fd, 1)
+    text = tmp.read_text()
+    tmp.unlink()
+    keys = (
+        "OverallAlgorithm",
+        "PDSystemSolverTotal",
+        "UpdateBarrierParameter",
+        "Function Evaluations",
+        "Lagrangian Hessian",
+        "Inequality constraint Jacobian",
+        "Objective function gradient",
+    )
+    for k in keys:
+        m = re.search(rf"^\s*{re.escape(k)}\.*:\s+([\d.]+)", text, re.M)
+        print(f"  ipopt {k:32s} {float(m.group(1)) if m else float('nan'):6.3f} s cpu")
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fatrop", action="store_true", help="also fatrop vs IPOPT, 30 intervals")
+    args = ap.parse_args(argv)
+    sc = load_scenario(ROOT / "problems" / "sweep_paper.toml")
+    case(sc, "SX virtual machine", compile=False)
+    case(sc, "shipped compiled kernels (default)")
+    ipopt_split(load_scenario(ROOT / "problems" / "sweep_paper.toml"))
+    if args.fatrop:
+        s6 = sc.replace({"solver.tol": 1e-6})
+        case(s6, "ipopt, 30 intervals", intervals=30)
+        case(s6, "fatrop, 30 intervals (stage form)", intervals=30, solver="fatrop")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
