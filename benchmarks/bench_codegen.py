@@ -21,6 +21,14 @@ over the Python per-pose call of the *same operation* (Python time / row time), 
 pose (same algorithm as the C solver, A and gravity included), the PD rows against the Python PD
 step. The headline ``baseline`` row is the Python PD step.
 
+MPC rows (issue 15). ``MPC QP H=10``: OSQP's generated solver against Python OSQP on the
+same recorded update sequence, C and Python passes interleaved (see docs/codegen.md: timed
+one after the other, a change of the shared machine's load looked like a difference of code).
+``MPC step H=20``: the whole generated step (``wdpss_opt.codegen.mpc_step``, timed inside the
+driver around each ``mpc_step`` call) against ``MPC.step`` in this process, on the same
+measured states, each pass from a fresh reset: the paper sweep, 300 periods (quick: the home
+hold, 20 periods, everything built at ``-O0`` so that the smoke test builds in seconds).
+
     python -m benchmarks.bench_codegen [--quick]
 """
 
@@ -204,7 +212,7 @@ _C_ROWS = {
     "distribute": "C tension, distribute (A, gravity, polygon)",
     "osqp": "C tension, OSQP generated (A, b given)",
     "qrqp": "C tension, CasADi qrqp generated (A, b given)",
-    "pd_law": "C PD law, CasADi part",
+    "pd_law": "C PD law without v (tau0, t_pred)",
     "pd_step": "C PD step (law + exact v)",
 }
 
@@ -287,15 +295,23 @@ def _mpc_rows(quick: bool) -> tuple[dict, dict]:
     """C (generated, -O2) and Python OSQP on the same MPC QP sequence, ns per period."""
     from wdpss_opt.codegen.mpc_qp import driver_records, time_mpc_qp, write_mpc_qp
 
-    n, repeats = (50, 3) if quick else (500, 5)
+    n, repeats = (50, 3) if quick else (500, 7)
     mpc, rec, step_ns = _mpc_sequence(n)
+    passes, py_upd, py_sol = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         res = write_mpc_qp(mpc, Path(tmp) / "mpc_qp")
         build(res.folder, cflags="-O2")
-        passes = time_mpc_qp(res.driver, driver_records(rec.solves), repeats)
+        records = driver_records(rec.solves)
+        # C and Python passes interleaved (C, Python, C, ...), each from a fresh solver: on a
+        # shared machine the load changes within seconds, and timing all C passes before all
+        # Python ones made a difference of load look like a difference of code.
+        for _ in range(repeats):
+            passes += time_mpc_qp(res.driver, records, 1)
+            upd, sol, py_iters = _python_mpc_passes(mpc.qp_data(), rec, 1)
+            py_upd += upd
+            py_sol += sol
     c_all = [(p["update_ns"] + p["solve_ns"]) / p["records"] for p in passes]
     c_sol = [p["solve_ns"] / p["records"] for p in passes]
-    py_upd, py_sol, py_iters = _python_mpc_passes(mpc.qp_data(), rec, repeats)
     rows = {
         _C_MPC: _stats(c_all),
         _C_MPC_SOLVE: _stats(c_sol),
@@ -314,6 +330,82 @@ def _mpc_rows(quick: bool) -> tuple[dict, dict]:
     return rows, extra
 
 
+_STEP = "MPC step H=20"
+_C_STEP = f"C {_STEP}, generated (whole step)"
+_PY_STEP = f"Python {_STEP}, MPC.step"
+
+
+def _step_setup(quick: bool):
+    """The H = 20 MPC (the [mpc] options of track_paper.toml) reset on the paper sweep (full)
+    or holding the home pose for 0.2 s (quick: a short reference table), and the measured
+    states of the periods to time: from t = 1 s (quick: 0.02 s) on the reference, 1 mm /
+    0.2 deg / 1 cm/s / 1 deg/s of noise."""
+    from wdpss_opt.control import SetPoint
+    from wdpss_opt.control.mpc import MPC
+    from wdpss_opt.studies import load_tracking
+
+    setup = load_tracking(ROOT / "problems" / "track_paper.toml")
+    opts = {k: v for k, v in setup.options["mpc"].items() if k != "horizon"}
+    dt = 1.0 / setup.rate
+    ref = SetPoint(setup.plant.home, 0.2) if quick else setup.reference
+    n, t0 = (20, 0.02) if quick else (300, 1.0)
+    rng = np.random.default_rng(12)
+    T = t0 + np.arange(n) * dt
+    X, Xd = (np.array(a) for a in zip(*[ref.sample(t)[:2] for t in T], strict=True))
+    X = X + np.hstack([rng.normal(0, 1e-3, (n, 3)), np.radians(rng.normal(0, 0.2, (n, 3)))])
+    Xd = Xd + np.hstack([rng.normal(0, 1e-2, (n, 3)), np.radians(rng.normal(0, 1, (n, 3)))])
+
+    def fresh():
+        mpc = MPC(horizon=20, **opts)
+        mpc.reset(setup.plant, ref, dt)
+        return mpc
+
+    return fresh, T, X, Xd
+
+
+def _mpc_step_rows(quick: bool) -> tuple[dict, dict]:
+    """The whole MPC step at H = 20: generated C (driver, the step timed inside C) against
+    MPC.step in this process, on the same measured states from a fresh reset each pass."""
+    import time
+
+    from wdpss_opt.codegen.mpc_step import run_mpc_step, write_mpc_step
+
+    fresh, T, X, Xd = _step_setup(quick)
+    repeats = 2 if quick else 5
+    py_med, taus = [], None
+    mpc = fresh()
+    with tempfile.TemporaryDirectory() as tmp:
+        res = write_mpc_step(mpc, Path(tmp) / "mpc_step")
+        # The quick form (a smoke test in the test suite) builds everything at -O0, in
+        # seconds; the full form -O2, CasADi's Jacobian file -O1 (see the generated Makefile).
+        flags = ("-O0", "MODEL_CFLAGS=-O0", "LIN_CFLAGS=-O0")
+        if not quick:
+            flags = ("-O2", "", "LIN_CFLAGS=-O1")
+        build(res.folder, ("-j2", *filter(None, flags[1:]), "all"), cflags=flags[0])
+        c_med, c_iter = [], 0.0
+        for r in range(repeats):  # interleaved: C pass, Python pass
+            run = run_mpc_step(res, T, X, Xd)
+            c_med.append(float(np.median(run.step_ns)))
+            c_iter = float(run.iterations.mean())
+            m = mpc if r == 0 else fresh()
+            per, out = [], []
+            for k in range(len(T)):
+                t0 = time.perf_counter_ns()
+                out.append(m.step(T[k], X[k], Xd[k]))
+                per.append(time.perf_counter_ns() - t0)
+            py_med.append(float(np.median(per)))
+            taus = np.array(out)
+    rows = {_C_STEP: _stats(c_med), _PY_STEP: _stats(py_med)}
+    extra = {
+        "periods": len(T),
+        "reference": "home hold 0.2 s (quick)" if quick else "paper sweep",
+        "iterations_per_period": c_iter,
+        "max_force_difference_N": float(np.abs(run.tau - taus).max()),
+        "cflags": " ".join(filter(None, flags)),
+    }
+    return rows, extra
+
+
 _PY_LS = "Python lengths + A, FastFunction"
 _PY_FD = "Python forward dynamics, FastFunction"
 _PY_TENSION = "Python tension, polygon per pose"
@@ -324,6 +416,8 @@ def _baseline_of(label: str) -> str:
     """The Python row of the same operation, per pose (see the module docstring)."""
     if _MPC in label:
         return _PY_MPC_SOLVE if "solve only" in label else _PY_MPC
+    if _STEP in label:
+        return _PY_STEP
     if "lengths + A" in label:
         return _PY_LS
     if "lengths" in label:
@@ -348,6 +442,8 @@ def run(quick: bool = False) -> dict:
     rows.update(_python_rows(robot, data, 2 if quick else 5))
     mpc_rows, mpc_extra = _mpc_rows(quick)
     rows.update(mpc_rows)
+    step_rows, step_extra = _mpc_step_rows(quick)
+    rows.update(step_rows)
     baseline = _PY_PD
     baseline_of_row = {label: _baseline_of(label) for label in rows}
     for label, r in rows.items():
@@ -357,6 +453,8 @@ def run(quick: bool = False) -> dict:
         rows["C PD step (law + exact v)"]["median"]
         + rows["C tension, distribute (A, gravity, polygon)"]["median"]
     ) / 1e3
+    mpc_step_ms = rows[_C_STEP]["median"] / 1e6
+    pd_us = rows["C PD step (law + exact v)"]["median"] / 1e3
     accuracy = {
         k: values[k][0]
         for k in ("osqp_maxdiff", "osqp_fail", "qrqp_maxdiff", "qrqp_fail")
@@ -381,6 +479,16 @@ def run(quick: bool = False) -> dict:
                 "value": step,
                 "met": bool(step <= 20.0),
             },
+            "C MPC step H=20 <= 0.3 ms (issue 15)": {
+                "target": 0.3,
+                "value": mpc_step_ms,
+                "met": bool(mpc_step_ms <= 0.3),
+            },
+            "C PD step (law + exact v) <= 1 us (issue 15)": {
+                "target": 1.0,
+                "value": pd_us,
+                "met": bool(pd_us <= 1.0),
+            },
         },
         "extra": {
             "baseline_of_row": baseline_of_row,
@@ -397,6 +505,7 @@ def run(quick: bool = False) -> dict:
             },
             "cflags": " ".join(CFLAGS),
             "mpc_qp": mpc_extra,
+            "mpc_step": step_extra,
         },
         "skipped": skipped,
     }
@@ -413,13 +522,15 @@ def main(argv: list[str]) -> None:
             f"{r['ratio_to_baseline']:>9.1f}x  {res['extra']['baseline_of_row'][name]}"
         )
     for name, aim in res["aims"].items():
-        print(f"aim {name}: {aim['value']:.3f} us, {'met' if aim['met'] else 'NOT met'}")
+        unit = "ms" if "ms" in name else "us"
+        print(f"aim {name}: {aim['value']:.3f} {unit}, {'met' if aim['met'] else 'NOT met'}")
     print("alternatives vs the exact polygon solver:", res["extra"]["alternatives_vs_polygon_N"])
     print(
         "speed-up of C over Python:",
         {k: round(v, 1) for k, v in res["extra"]["speedup_vs_python"].items()},
     )
     print("MPC QP (C and Python OSQP, same sequence):", res["extra"]["mpc_qp"])
+    print("MPC step (C and Python, same states):", res["extra"]["mpc_step"])
     for case in res["skipped"]:
         print("skipped:", case)
 

@@ -1,30 +1,45 @@
 """The paper's PD step (Eq. 7) for the generated C library.
 
-The CasADi part is :func:`wdpss_opt.control.paper_pd_function` (``with_load=True``), generated
-as ``wdpss_ca_pd_law``:
+The law is the one of :func:`wdpss_opt.control.paper_pd_function` (``with_load=True``) and
+:class:`wdpss_opt.control.PaperPD`:
 
-    tau0 = -(J^T)^+ (K_P e + K_v e_dot + F_g),   F_g = -diag(I, E)^T (w_grav + w_load),
+    tau0 = -(J^T)^+ Q,   Q = K_P e + K_v e_dot + F_g,   F_g = -diag(I, E)^T (w_grav + w_load),
 
-with ``(J^T)^+ = J (J^T J)^-1``, angle errors wrapped to (-pi, pi], together with the tensions
-``t_pred`` the model predicts under tau0 and ``J^T``. The null-space term is the one of
-:class:`wdpss_opt.control.PaperPD`: ``v = argmin |v|`` s.t. ``J^T v = 0`` and
-``t_min <= t_pred + v <= t_max``, solved exactly in C by the tension solver: ``wdpss_box_qp``
-with ``M = J^T``, ``b = J^T tau0``, ``t_ref = tau0`` and the box
-``tau0 + t_min - t_pred <= tau <= tau0 + t_max - t_pred``. Where no such v exists the C step
-returns ``WDPSS_INFEASIBLE`` (Python's PaperPD then uses the least-violating v).
+with ``(J^T)^+ = J (J^T J)^-1``, angle errors wrapped to (-pi, pi], ``t_pred`` the tensions the
+model predicts under tau0, and the null-space term ``v = argmin |v|`` s.t. ``J^T v = 0`` and
+``t_min <= t_pred + v <= t_max``. Where no such v exists the C step returns
+``WDPSS_INFEASIBLE`` (Python's PaperPD then uses the least-violating v).
+
+How the C computes it (issue 15: one factorisation instead of two symbolic inverses and a second
+QR). The CasADi part ``wdpss_ca_pd_terms`` gives only formulas of the model, no solve: ``J`` and
+``Q`` (:func:`wdpss_opt.control.paper_pd.pd_force_sym`, the law's one home) and the terms of the
+dynamics from the model's ``inverse_dynamics`` (wire wrench ``w(Xdd)``, actuator forces
+``f(Xdd) = f0 + diag(m) J Xdd``, both affine in the pose acceleration). The wire balance
+``w(Xdd) = A (tau0 + f(Xdd))`` premultiplied by ``diag(I, E)^T`` (``diag(I, E)^T A = -J^T``) and
+``-J^T tau0 = Q`` give the symmetric positive definite system
+
+    (M0 + J^T diag(m) J) Xdd = g - J^T f0,   M0 = diag(I, E)^T dw/dXdd,
+    g = Q - diag(I, E)^T w(0),   t_pred = tau0 + f0 + diag(m) J Xdd,
+
+which the C solves by Cholesky; ``wdpss_pinv_box`` then factorises ``J`` once (Householder QR):
+``tau0 = -Q1 R^-T Q`` and the null space ``Q2`` of the exact polygon search for v. The numbers are
+the Python controller's to rounding (``tests/test_codegen_pd_fast.py``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
-from ..control import gain_matrix, paper_pd_function
+from ..control import gain_matrix
+from ..control.paper_pd import pd_force_sym
 from ..model import Robot
 from .common import template
-from .ctext import function_doc, prototype, wrapper_source
-from .functions import PREFIX, CFunction, Port, check_ports, dense_copy
+from .ctext import c_array, function_doc
+from .functions import PREFIX, CFunction, Port, check_ports
 
 #: Default gains, those of :class:`wdpss_opt.control.PaperPD` (translation, rotation):
 #: K_P in N/m and N m/rad, K_v in N s/m and N m s/rad.
@@ -32,18 +47,45 @@ DEFAULT_KP = (400.0, 100.0)
 DEFAULT_KV = (140.0, 40.0)
 
 
-def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> CFunction:
-    """The CasADi part of the PD step as :class:`CFunction` ``wdpss_ca_pd_law``.
+@dataclass(frozen=True)
+class PDFunction(CFunction):
+    """The CasADi part of the PD step and what the C step around it compiles in."""
 
-    ``pd_law(X, Xd, X_ref, Xd_ref, w_load) -> (tau0, t_pred, JT)``; gains as for
+    actuator_inertia: tuple[float, ...] = ()
+    gains_text: tuple[str, str] = ("", "")
+
+
+def pd_terms_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray):
+    """Inputs, input names and outputs ``(J, Q, M0 packed upper, g, f0)`` of the CasADi part
+    (see the module docstring)."""
+    X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
+    Xr, Xdr, w_load = ca.SX.sym("X_ref", 6), ca.SX.sym("Xd_ref", 6), ca.SX.sym("w_load", 6)
+    J, Ef, Q = pd_force_sym(robot, Kp, Kv, X, Xd, Xr, Xdr, w_load)
+    Xdd = ca.SX.sym("Xdd", 6)
+    w_wires, f_act = robot.functions["inverse_dynamics"](X, Xd, Xdd, w_load)
+    zero = ca.DM.zeros(6)
+    M0 = ca.mtimes(Ef.T, ca.jacobian(w_wires, Xdd))
+    g = Q - ca.mtimes(Ef.T, ca.substitute(w_wires, Xdd, zero))
+    f0 = ca.substitute(f_act, Xdd, zero)
+    packed = ca.vertcat(*[M0[i, j] for j in range(6) for i in range(j + 1)])
+    outs = [ca.densify(o) for o in (J, Q, packed, g, f0)]
+    return [X, Xd, Xr, Xdr, w_load], ["X", "Xd", "X_ref", "Xd_ref", "w_load"], outs
+
+
+def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> PDFunction:
+    """The CasADi part of the PD step as :class:`PDFunction` ``wdpss_ca_pd_terms``.
+
+    ``pd_terms(X, Xd, X_ref, Xd_ref, w_load) -> (J, Q, M0, g, f0)``; gains as for
     :func:`wdpss_opt.control.gain_matrix` (scalar, 2 values, 6 values or 6 x 6), default
     :data:`DEFAULT_KP`, :data:`DEFAULT_KV`. The gains are compiled in.
     """
     Kp = gain_matrix("Kp", DEFAULT_KP if Kp is None else Kp)
     Kv = gain_matrix("Kv", DEFAULT_KV if Kv is None else Kv)
-    f = dense_copy(paper_pd_function(robot, Kp, Kv, with_load=True), PREFIX + "pd_law")
+    ins, names, outs = pd_terms_sym(robot, Kp, Kv)
+    out_names = ["J", "Q", "M0", "g", "f0"]
+    f = ca.Function(PREFIX + "pd_terms", ins, outs, names, out_names, {"cse": True})
     n = robot.n_wires
-    ins = (
+    in_ports = (
         Port("X", 6, 1, "m, rad", "measured pose"),
         Port("Xd", 6, 1, "m/s, rad/s", "measured pose rate (Euler-angle rates)"),
         Port("X_ref", 6, 1, "m, rad", "desired pose"),
@@ -57,17 +99,34 @@ def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> CFunction:
             "moment about the reference point, fixed frame); zeros for none",
         ),
     )
-    outs = (
-        Port("tau0", n, 1, "N", "-(J^T)^+ (K_P e + K_v e_dot + F_g), actuator forces"),
-        Port("t_pred", n, 1, "N", "wire tensions the model predicts at (X, Xd) under tau0"),
-        Port("JT", 6, n, "1, m", "J^T, transpose of the length Jacobian dl/dX"),
+    out_ports = (
+        Port("J", n, 6, "1, m/rad", "length Jacobian dl/dX"),
+        Port("Q", 6, 1, "N, N m", "K_P e + K_v e_dot + F_g, generalised force of the law"),
+        Port(
+            "M0",
+            21,
+            1,
+            "kg, kg m, kg m^2",
+            "rigid-body mass matrix in Euler coordinates, packed upper triangle "
+            "((i, j), i <= j, at i + j (j + 1) / 2)",
+        ),
+        Port("g", 6, 1, "N, N m", "Q - diag(I, E)^T w(Xdd = 0)"),
+        Port("f0", n, 1, "N", "actuator inertia and damping forces at Xdd = 0"),
     )
     doc = (
-        "Eq. (7) PD law without its null-space term v (wdpss_opt.control.paper_pd_function); "
-        f"gains K_P = {_gain_text(Kp)}, K_v = {_gain_text(Kv)}."
+        "Eq. (7) PD law, the formulas without any solve (wdpss_opt.codegen.pd): "
+        f"gains K_P = {_gain_text(Kp)}, K_v = {_gain_text(Kv)}; called by wdpss_pd_step."
     )
-    check_ports(f, ins, outs)
-    return CFunction("pd_law", f, doc, ins, outs)
+    check_ports(f, in_ports, out_ports)
+    return PDFunction(
+        "pd_terms",
+        f,
+        doc,
+        in_ports,
+        out_ports,
+        tuple(float(m) for m in robot.geometry.actuator_inertia),
+        (_gain_text(Kp), _gain_text(Kv)),
+    )
 
 
 def _gain_text(K: np.ndarray) -> str:
@@ -76,14 +135,20 @@ def _gain_text(K: np.ndarray) -> str:
     return "[" + "; ".join(" ".join(f"{v:g}" for v in row) for row in K) + "]"
 
 
-def pd_header(pd: CFunction, sizes: dict[str, int]) -> str:
-    """Header text of the PD step (CasADi part and full step)."""
-    law = function_doc(pd, "wdpss_pd_law", sizes) + "\n" + prototype("wdpss_pd_law", pd)
-    text = template("pd_step.h.in").replace("@@PD_LAW_DOC@@", law)
-    return text.replace("@@N@@", str(pd.outputs[0].rows))
+def pd_header(pd: PDFunction, sizes: dict[str, int]) -> str:
+    """Header text of the PD step (law, full step, its solver, the raw CasADi part)."""
+    text = template("pd_step.h.in").replace(
+        "@@PD_TERMS_DOC@@", function_doc(pd, pd.c_name + " (raw CasADi API only)", sizes)
+    )
+    kp, kv = pd.gains_text
+    return text.replace("@@KP@@", kp).replace("@@KV@@", kv).replace("@@N@@", _n(pd))
 
 
-def pd_source(pd: CFunction) -> str:
-    """C source of the PD wrappers (CasADi part and the full step)."""
-    n = pd.outputs[0].rows
-    return wrapper_source(pd, "wdpss_pd_law") + template("pd_step.c.in").replace("@@N@@", str(n))
+def pd_source(pd: PDFunction) -> str:
+    """C source of the PD step (``wdpss_pd_law``, ``wdpss_pd_step``)."""
+    text = template("pd_step.c.in").replace("@@MV@@", c_array(pd.actuator_inertia))
+    return text.replace("@@CA@@", pd.c_name).replace("@@N@@", _n(pd))
+
+
+def _n(pd: CFunction) -> str:
+    return str(pd.outputs[0].rows)

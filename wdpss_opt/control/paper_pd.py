@@ -48,10 +48,14 @@ __all__ = [
 ]
 
 
-def _paper_pd_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray, with_load: bool):
-    X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
-    Xr, Xdr = ca.SX.sym("X_ref", 6), ca.SX.sym("Xd_ref", 6)
-    w_load = ca.SX.sym("w_load", 6) if with_load else ca.SX.zeros(6)
+def pd_force_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray, X, Xd, Xr, Xdr, w_load):
+    """The generalised force of Eq. (7) and the matrices it acts through (SX, the one home of
+    these formulas; :func:`paper_pd_function` and the generated C step both use it).
+
+    Returns ``(J, E_full, Q)``: the length Jacobian ``J = -A^T diag(I, E)`` (n x 6), ``E_full =
+    diag(I, E)`` and ``Q = K_P e + K_v e_dot + F_g``, ``F_g = -E_full^T (w_grav + w_load)``, ``e =
+    X_ref - X`` with angle errors wrapped to (-pi, pi]. The law is ``tau0 = -(J^T)^+ Q``.
+    """
     fns = robot.functions
     J = fns["length_jacobian_closed"](X)  # n x 6, -A^T diag(I, E)
     E = fns["euler_rate_map"](X)
@@ -60,6 +64,15 @@ def _paper_pd_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray, with_load: bool)
     e = Xr - X
     e = ca.vertcat(e[0:3], wrap_angles_sym(e[3:6]))
     Q = ca.mtimes(ca.DM(Kp), e) + ca.mtimes(ca.DM(Kv), Xdr - Xd) + Fg
+    return J, Ef, Q
+
+
+def _paper_pd_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray, with_load: bool):
+    X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
+    Xr, Xdr = ca.SX.sym("X_ref", 6), ca.SX.sym("Xd_ref", 6)
+    w_load = ca.SX.sym("w_load", 6) if with_load else ca.SX.zeros(6)
+    fns = robot.functions
+    J, _, Q = pd_force_sym(robot, Kp, Kv, X, Xd, Xr, Xdr, w_load)
     tau0 = -ca.mtimes(J, ca.solve(ca.mtimes(J.T, J), Q))
     t_pred = fns["tensions"](X, Xd, tau0, w_load)
     ins = [X, Xd, Xr, Xdr] + ([w_load] if with_load else [])

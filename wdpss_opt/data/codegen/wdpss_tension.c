@@ -17,6 +17,10 @@
  * line that cannot beat the best point found (usually after one or two lines). No candidate at
  * all proves the polygon empty: the pose is infeasible. No iteration, no allocation.
  *
+ * wdpss_pinv_box (the PD step's solver) is the same problem with M = J^T, t_ref = the
+ * minimum-norm solution x0 = J (J^T J)^-1 b and W = I: there y = 0, and one QR of J gives both
+ * x0 = Q1 R^-T b and the null space Q2.
+ *
  * This file is copied verbatim by wdpss_opt.codegen; the geometry lives in wdpss.h.
  */
 #include <math.h>
@@ -31,66 +35,142 @@
 #error "wdpss_tension.c solves redundancy 2 only (8 wires for 6 DOF)"
 #endif
 
+/* Loops over the NW wires or NC coordinates: gcc (8+) unrolls them whole, which halves the
+ * instructions of the factorisation (no effect on the results). */
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 8
+#define UNROLL _Pragma("GCC unroll 8")
+#else
+#define UNROLL
+#endif
+
+/* max / min with the NaN rule of C99 fmax / fmin for a NaN second operand (it is ignored), as
+ * inline code: gcc does not inline fmax / fmin in C99 mode. */
+static double max_d(double a, double b) { return b > a ? b : a; }
+static double min_d(double a, double b) { return b < a ? b : a; }
+
+/* Are all x[i] finite? x * 0 is 0 for a finite x, NaN for an infinite or NaN one. */
 static int finite_all(const double *x, int n)
 {
+    double acc = 0.0;
     int i;
     for (i = 0; i < n; ++i) {
-        if (!isfinite(x[i])) {
-            return 0;
-        }
+        acc += x[i] * 0.0;
     }
-    return 1;
+    return acc == 0.0;
 }
 
 /* Householder QR of K (NW x NC, column-major, overwritten by the reflectors v_k stored in
- * K[k.., k]). rdiag receives the diagonal of R, beta the reflector scales
- * (H_k = I - beta_k v_k v_k^T). Returns 0 if a column is exactly zero. */
+ * K[k.., k] and R strictly above the diagonal). rdiag receives the diagonal of R, beta the
+ * reflector scales (H_k = I - beta_k v_k v_k^T). Returns WDPSS_SINGULAR if a pivot is below
+ * WDPSS_RANK_TOL times the largest one (or a column is exactly zero), else WDPSS_OK. */
 static int householder_qr(double K[NW * NC], double rdiag[NC], double beta[NC])
 {
+    double rmax = 0.0;
     int k, i, c;
+    UNROLL
     for (k = 0; k < NC; ++k) {
         double *col = K + k * NW;
-        double sigma = 0.0, alpha, x0;
+        double sigma = 0.0, alpha, x0, bk;
+        UNROLL
         for (i = k; i < NW; ++i) {
             sigma += col[i] * col[i];
         }
         sigma = sqrt(sigma);
         if (sigma == 0.0) {
-            return 0;
+            return WDPSS_SINGULAR;
         }
         x0 = col[k];
         alpha = x0 >= 0.0 ? -sigma : sigma;
         col[k] = x0 - alpha;
-        beta[k] = 1.0 / (sigma * (sigma + fabs(x0)));
+        bk = 1.0 / (sigma * (sigma + fabs(x0)));
+        beta[k] = bk;
         rdiag[k] = alpha;
+        rmax = max_d(rmax, sigma);
+        UNROLL
         for (c = k + 1; c < NC; ++c) {
             double *other = K + c * NW;
             double s = 0.0;
+            UNROLL
             for (i = k; i < NW; ++i) {
                 s += col[i] * other[i];
             }
-            s *= beta[k];
+            s *= bk;
+            UNROLL
             for (i = k; i < NW; ++i) {
                 other[i] -= s * col[i];
             }
         }
     }
-    return 1;
+    UNROLL
+    for (k = 0; k < NC; ++k) {
+        if (fabs(rdiag[k]) <= WDPSS_RANK_TOL * rmax) {
+            return WDPSS_SINGULAR;
+        }
+    }
+    return WDPSS_OK;
 }
 
-/* z <- Q z = H_0 H_1 ... H_5 z. */
-static void apply_q(const double K[NW * NC], const double beta[NC], double z[NW])
+/* z <- Q [y; 0] for R^T y = rhs (R upper triangular: R[i][c] = K[i + NW c] for i < c): the
+ * minimum-norm solution of K^T z = rhs. */
+static void min_norm_solution(const double K[NW * NC], const double rdiag[NC],
+                              const double beta[NC], const double rhs[NC], double z[NW])
 {
-    int k, i;
+    int i, k;
+    UNROLL
+    for (i = 0; i < NC; ++i) {
+        double acc = rhs[i];
+        UNROLL
+        for (k = 0; k < i; ++k) {
+            acc -= K[k + NW * i] * z[k];
+        }
+        z[i] = acc / rdiag[i];
+    }
+    z[NC] = 0.0;
+    z[NC + 1] = 0.0;
+    /* z <- H_0 H_1 ... H_5 z */
+    UNROLL
     for (k = NC - 1; k >= 0; --k) {
         const double *v = K + k * NW;
         double s = 0.0;
+        UNROLL
         for (i = k; i < NW; ++i) {
             s += v[i] * z[i];
         }
         s *= beta[k];
+        UNROLL
         for (i = k; i < NW; ++i) {
             z[i] -= s * v[i];
+        }
+    }
+}
+
+/* The null-space basis Q2 = Q [0; I_2] (orthonormal columns n0, n1). */
+static void null_space(const double K[NW * NC], const double beta[NC], double n0[NW],
+                       double n1[NW])
+{
+    int i, k;
+    UNROLL
+    for (i = 0; i < NW; ++i) {
+        n0[i] = 0.0;
+        n1[i] = 0.0;
+    }
+    n0[NC] = 1.0;
+    n1[NC + 1] = 1.0;
+    UNROLL
+    for (k = NC - 1; k >= 0; --k) { /* both columns <- H_k (...) */
+        const double *v = K + k * NW;
+        double s0 = 0.0, s1 = 0.0;
+        UNROLL
+        for (i = k; i < NW; ++i) {
+            s0 += v[i] * n0[i];
+            s1 += v[i] * n1[i];
+        }
+        s0 *= beta[k];
+        s1 *= beta[k];
+        UNROLL
+        for (i = k; i < NW; ++i) {
+            n0[i] -= s0 * v[i];
+            n1[i] -= s1 * v[i];
         }
     }
 }
@@ -117,22 +197,40 @@ static int inside(double v, double lo, double hi, double tol)
     return v >= lo - tol && v <= hi + tol;
 }
 
-/* The point nearest to the origin on the line {lambda : s0_j + N_j lambda = c} within the
- * polygon. Feasible interval of sigma along the line: exact [slo, shi] for the answer, and
- * widened by the tolerance to decide whether it is empty. Returns 0 if it is empty. */
-static int line_candidate(int j, double c, const double s0[NW], const double N0[NW],
+/* Is lam = alpha N_j + beta N_r with the signs of the KKT conditions of min 1/2 |lam|^2 (the
+ * multiplier of an active lower bound >= 0, of an active upper bound <= 0)? Then lam, a
+ * feasible point where bound (j, j_upper) and bound (r, r_upper) are active, is the optimum. */
+static int kkt_vertex(const double lam[2], int j, int j_upper, int r, int r_upper,
+                      const double N0[NW], const double N1[NW])
+{
+    double det = N0[j] * N1[r] - N1[j] * N0[r], alpha, beta;
+    if (!(fabs(det) > 1e-12 * (N0[j] * N0[j] + N1[j] * N1[j] + N0[r] * N0[r] + N1[r] * N1[r]))) {
+        return 0;
+    }
+    alpha = (lam[0] * N1[r] - lam[1] * N0[r]) / det;
+    beta = (N0[j] * lam[1] - N1[j] * lam[0]) / det;
+    return (j_upper ? alpha <= 0.0 : alpha >= 0.0) && (r_upper ? beta <= 0.0 : beta >= 0.0);
+}
+
+/* The point nearest to the origin on the line {lambda : s0_j + N_j lambda = c} (c = lo_j, or
+ * hi_j when upper) within the polygon. Feasible interval of sigma along the line: exact
+ * [slo, shi] for the answer, and widened by the tolerance to decide whether it is empty.
+ * Returns 0 if it is empty, else 1, or 2 when the KKT conditions prove the point the optimum
+ * of the whole polygon (the bound of the line violated at the origin, see polygon_nearest). */
+static int line_candidate(int j, int upper, const double s0[NW], const double N0[NW],
                           const double N1[NW], const double lo[NW], const double hi[NW],
                           const double tol[NW], double lam[2])
 {
     double n0 = N0[j], n1 = N1[j], nn = n0 * n0 + n1 * n1, nrm = sqrt(nn);
-    double l0[2], d[2], sig;
+    double c = upper ? hi[j] : lo[j], l0[2], d[2], sig;
     double slo = -INFINITY, shi = INFINITY, slo_w = -INFINITY, shi_w = INFINITY;
-    int k;
+    int k, k_lo = -1, k_hi = -1, up_lo = 0, up_hi = 0;
     l0[0] = n0 * (c - s0[j]) / nn;
     l0[1] = n1 * (c - s0[j]) / nn;
     d[0] = -n1 / nrm;
     d[1] = n0 / nrm;
-    for (k = 0; k < NW && slo_w <= shi_w; ++k) {
+    UNROLL
+    for (k = 0; k < NW; ++k) {
         double base, slope, inv, a, bb, wid;
         if (k == j) {
             continue;
@@ -146,46 +244,182 @@ static int line_candidate(int j, double c, const double s0[NW], const double N0[
             continue;
         }
         inv = 1.0 / slope;
-        a = (lo[k] - base) * inv;
-        bb = (hi[k] - base) * inv;
         wid = tol[k] * fabs(inv);
-        if (a > bb) {
-            double tmp = a;
-            a = bb;
-            bb = tmp;
+        if (slope > 0.0) { /* sigma in [(lo - base) / slope, (hi - base) / slope] */
+            a = (lo[k] - base) * inv;
+            bb = (hi[k] - base) * inv;
+        } else {
+            a = (hi[k] - base) * inv;
+            bb = (lo[k] - base) * inv;
         }
-        slo = fmax(slo, a);
-        shi = fmin(shi, bb);
-        slo_w = fmax(slo_w, a - wid);
-        shi_w = fmin(shi_w, bb + wid);
+        if (a > slo) {
+            slo = a;
+            k_lo = k;
+            up_lo = slope < 0.0;
+        }
+        if (bb < shi) {
+            shi = bb;
+            k_hi = k;
+            up_hi = slope > 0.0;
+        }
+        slo_w = max_d(slo_w, a - wid);
+        shi_w = min_d(shi_w, bb + wid);
     }
     if (!(slo_w <= shi_w)) {
         return 0;
     }
-    if (slo <= shi) {
-        sig = slo > 0.0 ? slo : (shi < 0.0 ? shi : 0.0);
-    } else { /* empty only by rounding: a single point */
+    if (!(slo <= shi)) { /* empty only by rounding: a single point */
         sig = 0.5 * (slo + shi);
+        lam[0] = l0[0] + sig * d[0];
+        lam[1] = l0[1] + sig * d[1];
+        return 1;
     }
+    sig = slo > 0.0 ? slo : (shi < 0.0 ? shi : 0.0);
     lam[0] = l0[0] + sig * d[0];
     lam[1] = l0[1] + sig * d[1];
-    return 1;
+    if (sig == 0.0) { /* the projection of the origin: one active bound, multiplier > 0 */
+        return 2;
+    }
+    return kkt_vertex(lam, j, upper, sig == slo ? k_lo : k_hi, sig == slo ? up_lo : up_hi, N0, N1)
+               ? 2
+               : 1;
+}
+
+/* The point lambda of the polygon {lo <= s0 + N0 lambda_0 + N1 lambda_1 <= hi} (N orthonormal)
+ * nearest to the origin, exactly (see the top of this file). Returns WDPSS_OK, or
+ * WDPSS_INFEASIBLE with *wire the wire whose tension the null space cannot move (or -1).
+ * Only the lines of bounds the origin violates are searched: at the nearest point p (if not
+ * the origin) p = sum mu_i g_i over the active bounds g_i . lambda >= h_i, mu_i >= 0, so
+ * 0 < |p|^2 = sum mu_i h_i and some active bound has h_i > 0, i.e. is violated at the origin;
+ * p, lying on that bound's line, is that line's nearest feasible point. The lines are visited
+ * farthest first (every line's distance is a lower bound of |p|^2, so the farthest line's
+ * projection, if feasible, is p); the search ends at a point the KKT conditions prove optimal,
+ * else it takes the best point of all the lines. */
+static int polygon_nearest(const double s0[NW], const double N0[NW], const double N1[NW],
+                           const double lo[NW], const double hi[NW], const double tol[NW],
+                           double best[2], int *wire)
+{
+    double dist[NW], best_val = INFINITY;
+    int line[NW], m = 0, q, j, found = 0;
+
+    best[0] = 0.0;
+    best[1] = 0.0;
+    *wire = -1;
+    UNROLL
+    for (j = 0; j < NW; ++j) {
+        double nn = N0[j] * N0[j] + N1[j] * N1[j], c, dj;
+        int code;
+        if (nn < 1e-24) { /* the null space cannot move this wire: its tension is fixed */
+            if (!inside(s0[j], lo[j], hi[j], tol[j])) {
+                *wire = j;
+                return WDPSS_INFEASIBLE;
+            }
+            continue;
+        }
+        if (s0[j] < lo[j]) {
+            c = lo[j];
+            code = 2 * j;
+        } else if (s0[j] > hi[j]) {
+            c = hi[j];
+            code = 2 * j + 1;
+        } else {
+            continue;
+        }
+        /* a violated (so finite) bound: its line, by decreasing distance (insertion sort) */
+        dj = (c - s0[j]) * (c - s0[j]) / nn;
+        for (q = m; q > 0 && dist[q - 1] < dj; --q) {
+            dist[q] = dist[q - 1];
+            line[q] = line[q - 1];
+        }
+        dist[q] = dj;
+        line[q] = code;
+        ++m;
+    }
+    if (m == 0) { /* the origin is feasible: the unconstrained optimum */
+        return WDPSS_OK;
+    }
+    for (q = 0; q < m; ++q) {
+        double lam[2], val;
+        int got = line_candidate(line[q] / 2, line[q] % 2, s0, N0, N1, lo, hi, tol, lam);
+        if (got) {
+            val = lam[0] * lam[0] + lam[1] * lam[1];
+            if (!found || val < best_val) {
+                found = 1;
+                best_val = val;
+                best[0] = lam[0];
+                best[1] = lam[1];
+            }
+            if (got == 2) {
+                break;
+            }
+        }
+    }
+    return found ? WDPSS_OK : WDPSS_INFEASIBLE;
+}
+
+/* Feasibility tolerance of a bound pair (see WDPSS_TENSION_TOL) in s = sqrt(W) t. */
+static double bound_tol(double sw, double t_min, double t_max)
+{
+    double m = max_d(isfinite(t_min) ? fabs(t_min) : 0.0, isfinite(t_max) ? fabs(t_max) : 0.0);
+    return WDPSS_TENSION_TOL * sw * (1.0 + m);
+}
+
+/* info->residual, margin, objective of t for M t = b (M 6 x n or, transposed, K = M^T). */
+static void fill_info(wdpss_qp_info *info, const double *M, int transposed, const double b[NC],
+                      const double t_min[NW], const double t_max[NW], const double t_ref[NW],
+                      const double sw[NW], const double t[NW])
+{
+    double res = 0.0, margin = INFINITY, obj = 0.0;
+    int i, j;
+    UNROLL
+    for (i = 0; i < NC; ++i) {
+        double acc = -b[i];
+        UNROLL
+        for (j = 0; j < NW; ++j) {
+            acc += (transposed ? M[j + NW * i] : M[i + NC * j]) * t[j];
+        }
+        res = max_d(res, fabs(acc));
+    }
+    UNROLL
+    for (j = 0; j < NW; ++j) {
+        double dj = t[j] - t_ref[j], wj = sw != NULL ? sw[j] * sw[j] : 1.0;
+        margin = min_d(margin, min_d(t[j] - t_min[j], t_max[j] - t[j]));
+        obj += 0.5 * wj * dj * dj;
+    }
+    info->residual = res;
+    info->margin = margin;
+    info->objective = obj;
+}
+
+/* t_ref + s / sw clamped to the limits: a bound met to rounding (within WDPSS_TENSION_TOL) is
+ * met exactly. */
+static void finish(const double t_ref[NW], const double s0[NW], const double N0[NW],
+                   const double N1[NW], const double best[2], const double sw[NW],
+                   const double t_min[NW], const double t_max[NW], double t[NW])
+{
+    int j;
+    UNROLL
+    for (j = 0; j < NW; ++j) {
+        double s = s0[j] + N0[j] * best[0] + N1[j] * best[1];
+        double tj = t_ref[j] + (sw != NULL ? s / sw[j] : s);
+        t[j] = tj < t_min[j] ? t_min[j] : (tj > t_max[j] ? t_max[j] : tj);
+    }
 }
 
 int wdpss_box_qp(const double M[NC * NW], const double b[NC], const double t_min[NW],
                  const double t_max[NW], const double t_ref_in[NW], const double W_in[NW],
                  double t[NW], wdpss_qp_info *info)
 {
-    double K[NW * NC], rdiag[NC], beta[NC], y[NC], s0[NW], nsp[2][NW];
-    double sw[NW], lo[NW], hi[NW], tol[NW], t_ref[NW], rhs[NC];
-    double best[2] = {0.0, 0.0}, best_val = INFINITY, rmax = 0.0;
-    int i, j, k, side, found = 0;
+    double K[NW * NC], rdiag[NC], beta[NC], s0[NW], nsp[2][NW];
+    double sw[NW], lo[NW], hi[NW], tol[NW], t_ref[NW], rhs[NC], best[2];
+    int i, j, rc, wire;
 
     zero(t, NW);
     set_info(info, WDPSS_BAD_INPUT, -1);
     if (!finite_all(M, NC * NW) || !finite_all(b, NC)) {
         return WDPSS_BAD_INPUT;
     }
+    UNROLL
     for (j = 0; j < NW; ++j) {
         double w = W_in != NULL ? W_in[j] : 1.0;
         if (isnan(t_min[j]) || isnan(t_max[j]) || !(t_min[j] < t_max[j]) || !isfinite(w)
@@ -201,136 +435,116 @@ int wdpss_box_qp(const double M[NC * NW], const double b[NC], const double t_min
         sw[j] = sqrt(w);
         lo[j] = sw[j] * (t_min[j] - t_ref[j]);
         hi[j] = sw[j] * (t_max[j] - t_ref[j]);
-        tol[j] = WDPSS_TENSION_TOL * sw[j]
-                 * (1.0 + fmax(isfinite(t_min[j]) ? fabs(t_min[j]) : 0.0,
-                               isfinite(t_max[j]) ? fabs(t_max[j]) : 0.0));
+        tol[j] = bound_tol(sw[j], t_min[j], t_max[j]);
     }
 
     /* K = (M diag(W)^-1/2)^T, rhs = b - M t_ref. */
+    UNROLL
     for (i = 0; i < NC; ++i) {
         rhs[i] = b[i];
+        UNROLL
         for (j = 0; j < NW; ++j) {
             K[j + NW * i] = M[i + NC * j] / sw[j];
             rhs[i] -= M[i + NC * j] * t_ref[j];
         }
     }
-    if (!householder_qr(K, rdiag, beta)) {
+    if (householder_qr(K, rdiag, beta) != WDPSS_OK) {
         set_info(info, WDPSS_SINGULAR, -1);
         return WDPSS_SINGULAR;
     }
-    for (i = 0; i < NC; ++i) {
-        rmax = fmax(rmax, fabs(rdiag[i]));
+    min_norm_solution(K, rdiag, beta, rhs, s0);
+    null_space(K, beta, nsp[0], nsp[1]);
+    rc = polygon_nearest(s0, nsp[0], nsp[1], lo, hi, tol, best, &wire);
+    if (rc != WDPSS_OK) {
+        set_info(info, rc, wire);
+        return rc;
     }
-    for (i = 0; i < NC; ++i) {
-        if (fabs(rdiag[i]) <= WDPSS_RANK_TOL * rmax) {
-            set_info(info, WDPSS_SINGULAR, -1);
-            return WDPSS_SINGULAR;
-        }
+    finish(t_ref, s0, nsp[0], nsp[1], best, sw, t_min, t_max, t);
+    if (info != NULL) {
+        fill_info(info, M, 0, b, t_min, t_max, t_ref, sw, t);
     }
-    /* R^T y = rhs (R upper triangular: R[i][c] = K[i + NW c] for i < c). */
-    for (i = 0; i < NC; ++i) {
-        double acc = rhs[i];
-        for (k = 0; k < i; ++k) {
-            acc -= K[k + NW * i] * y[k];
-        }
-        y[i] = acc / rdiag[i];
-    }
-    zero(s0, NW);
-    for (i = 0; i < NC; ++i) {
-        s0[i] = y[i];
-    }
-    apply_q(K, beta, s0);
-    for (k = 0; k < 2; ++k) {
-        zero(nsp[k], NW);
-        nsp[k][NC + k] = 1.0;
-        apply_q(K, beta, nsp[k]);
-    }
+    set_info(info, WDPSS_OK, -1);
+    return WDPSS_OK;
+}
 
-    /* Wires the null space cannot move: their tension is fixed by the wrench. */
+/* Which input of wdpss_pinv_box is not finite: WDPSS_BAD_INPUT, else `otherwise`. */
+static int pinv_box_failure(const double J[NW * NC], const double b[NC], const double d[NW],
+                            int otherwise)
+{
+    return finite_all(J, NW * NC) && finite_all(b, NC) && finite_all(d, NW) ? otherwise
+                                                                             : WDPSS_BAD_INPUT;
+}
+
+int wdpss_pinv_box(const double J[NW * NC], const double b[NC], const double d[NW],
+                   const double t_min[NW], const double t_max[NW], double x[NW], double x0[NW],
+                   double xd[NW], wdpss_qp_info *info)
+{
+    double K[NW * NC], rdiag[NC], beta[NC], nsp[2][NW], s0[NW];
+    double lo_x[NW], hi_x[NW], lo[NW], hi[NW], tol[NW], best[2];
+    int i, j, rc, wire;
+
+    set_info(info, WDPSS_BAD_INPUT, -1);
+    UNROLL
     for (j = 0; j < NW; ++j) {
-        double nn = nsp[0][j] * nsp[0][j] + nsp[1][j] * nsp[1][j];
-        if (nn < 1e-24 && !inside(s0[j], lo[j], hi[j], tol[j])) {
-            set_info(info, WDPSS_INFEASIBLE, j);
-            return WDPSS_INFEASIBLE;
+        if (isnan(t_min[j]) || isnan(t_max[j]) || !(t_min[j] < t_max[j])) {
+            set_info(info, WDPSS_BAD_INPUT, j);
+            return WDPSS_BAD_INPUT;
         }
     }
-
-    /* Candidate 1: the unconstrained optimum lambda = 0 (feasible without tolerance). */
-    for (j = 0; j < NW && inside(s0[j], lo[j], hi[j], 0.0); ++j) {
+    for (i = 0; i < NW * NC; ++i) {
+        K[i] = J[i];
     }
-    if (j == NW) {
-        found = 1;
-        best_val = 0.0;
+    if (householder_qr(K, rdiag, beta) != WDPSS_OK) {
+        rc = pinv_box_failure(J, b, d, WDPSS_SINGULAR);
+        set_info(info, rc, -1);
+        return rc;
     }
-    /* Candidates 2..: the nearest feasible point on each line where one bound is active, the
-     * lines visited by increasing distance to the origin, which bounds the value of any point
-     * on them from below: the first line at or beyond the best value found ends the search. */
-    if (!found) {
-        double dist[2 * NW];
-        int order[2 * NW], m = 0, q;
-        for (j = 0; j < NW; ++j) {
-            double nn = nsp[0][j] * nsp[0][j] + nsp[1][j] * nsp[1][j];
-            for (side = 0; side < 2 && nn >= 1e-24; ++side) {
-                double c = side == 0 ? lo[j] : hi[j];
-                if (isfinite(c)) {
-                    double dj = (c - s0[j]) * (c - s0[j]) / nn;
-                    for (q = m; q > 0 && dist[q - 1] > dj; --q) { /* insertion sort */
-                        dist[q] = dist[q - 1];
-                        order[q] = order[q - 1];
-                    }
-                    dist[q] = dj;
-                    order[q] = 2 * j + side;
-                    ++m;
-                }
-            }
-        }
-        for (q = 0; q < m && !(found && dist[q] >= best_val); ++q) {
-            double lam[2], val;
-            j = order[q] / 2;
-            double c = order[q] % 2 == 0 ? lo[j] : hi[j];
-            if (line_candidate(j, c, s0, nsp[0], nsp[1], lo, hi, tol, lam)) {
-                val = lam[0] * lam[0] + lam[1] * lam[1];
-                if (!found || val < best_val) {
-                    found = 1;
-                    best_val = val;
-                    best[0] = lam[0];
-                    best[1] = lam[1];
-                }
-            }
-        }
-    }
-    if (!found) {
-        set_info(info, WDPSS_INFEASIBLE, -1);
-        return WDPSS_INFEASIBLE;
-    }
-
+    min_norm_solution(K, rdiag, beta, b, x0);
+    UNROLL
     for (j = 0; j < NW; ++j) {
-        double s = s0[j] + nsp[0][j] * best[0] + nsp[1][j] * best[1];
-        t[j] = t_ref[j] + s / sw[j];
-        /* A bound met to rounding (within WDPSS_TENSION_TOL) is met exactly. */
-        if (t[j] < t_min[j]) {
-            t[j] = t_min[j];
-        } else if (t[j] > t_max[j]) {
-            t[j] = t_max[j];
-        }
+        xd[j] = x0[j] + d[j];
+    }
+    if (x == NULL) {
+        rc = finite_all(x0, NW) && finite_all(xd, NW) ? WDPSS_OK
+                                                       : pinv_box_failure(J, b, d, WDPSS_EVAL_ERROR);
+        set_info(info, rc, -1);
+        return rc;
+    }
+    /* t_min <= xd + v <= t_max  <=>  x0 + t_min - xd <= x0 + v <= x0 + t_max - xd: the
+     * problem of wdpss_box_qp with M = J^T, b = J^T x0, t_ref = x0, W = I, where s0 = 0. */
+    UNROLL
+    for (j = 0; j < NW; ++j) {
+        lo_x[j] = x0[j] + (t_min[j] - xd[j]);
+        hi_x[j] = x0[j] + (t_max[j] - xd[j]);
+        lo[j] = lo_x[j] - x0[j];
+        hi[j] = hi_x[j] - x0[j];
+        tol[j] = bound_tol(1.0, lo_x[j], hi_x[j]);
+        s0[j] = 0.0;
+    }
+    null_space(K, beta, nsp[0], nsp[1]);
+    rc = polygon_nearest(s0, nsp[0], nsp[1], lo, hi, tol, best, &wire);
+    if (rc != WDPSS_OK) {
+        rc = pinv_box_failure(J, b, d, rc);
+        set_info(info, rc, rc == WDPSS_BAD_INPUT ? -1 : wire);
+        return rc;
+    }
+    finish(x0, s0, nsp[0], nsp[1], best, NULL, lo_x, hi_x, x);
+    if (!finite_all(x, NW) || !finite_all(x0, NW) || !finite_all(xd, NW)) {
+        rc = pinv_box_failure(J, b, d, WDPSS_EVAL_ERROR);
+        set_info(info, rc, -1);
+        return rc;
     }
     if (info != NULL) {
-        double res = 0.0, margin = INFINITY, obj = 0.0;
-        for (i = 0; i < NC; ++i) {
-            double acc = -b[i];
+        double bx[NC];
+        UNROLL
+        for (i = 0; i < NC; ++i) { /* J^T x0 */
+            bx[i] = 0.0;
+            UNROLL
             for (j = 0; j < NW; ++j) {
-                acc += M[i + NC * j] * t[j];
+                bx[i] += J[j + NW * i] * x0[j];
             }
-            res = fmax(res, fabs(acc));
         }
-        for (j = 0; j < NW; ++j) {
-            double dj = t[j] - t_ref[j], wj = sw[j] * sw[j];
-            margin = fmin(margin, fmin(t[j] - t_min[j], t_max[j] - t[j]));
-            obj += 0.5 * wj * dj * dj;
-        }
-        info->residual = res;
-        info->margin = margin;
-        info->objective = obj;
+        fill_info(info, J, 1, bx, lo_x, hi_x, x0, NULL, x);
     }
     set_info(info, WDPSS_OK, -1);
     return WDPSS_OK;
