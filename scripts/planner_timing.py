@@ -33,14 +33,17 @@ def _timed(fn):
 
 
 def case(sc, label: str, **kw) -> None:
-    pl, bw, bc = _timed(lambda: Planner(sc, **kw))
-    cold, cw, cc = _timed(lambda: pl.solve(warm=False))
-    warm, ww, wc = _timed(lambda: pl.solve(sc.replace({"sweep.rate": 0.16}), warm=True))
-    st = cold.stats
+    """Build, then a cold and a warm solve: the solver calls' wall time (stats) and the CPU time
+    of the whole ``solve`` (checks included); build = NLP + both nlpsol objects."""
+    pl, bw, _ = _timed(lambda: Planner(sc, **kw))
+    cold, _, cc = _timed(lambda: pl.solve(warm=False))
+    warm, _, wc = _timed(lambda: pl.solve(sc.replace({"sweep.rate": 0.16}), warm=True))
+    st, sw = cold.stats, warm.stats
+    build = bw + st["build_time"] + sw["build_time"]
     print(
-        f"{label:34s} build {bw + st['build_time']:5.2f} s | cold {cw:5.2f} s wall "
-        f"{cc:5.2f} s cpu, {st['iterations']:3d} it | warm {ww:5.2f} s wall {wc:5.2f} s cpu, "
-        f"{warm.stats['iterations']:3d} it | {st['n_variables']} variables, "
+        f"{label:34s} build {build:5.2f} s | cold {st['solve_time']:5.2f} s ({cc:5.2f} s cpu), "
+        f"{st['iterations']:3d} it | warm {sw['solve_time']:5.2f} s ({wc:5.2f} s cpu), "
+        f"{sw['iterations']:3d} it | {st['n_variables']} variables, "
         f"{st['n_constraints']} rows, kernels: {st['kernels']}"
     )
 
