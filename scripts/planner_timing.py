@@ -85,6 +85,7 @@ def main(argv: list[str]) -> int:
     sc = load_scenario(ROOT / "problems" / "sweep_paper.toml")
     case(sc, "SX virtual machine", compile=False)
     case(sc, "shipped compiled kernels (default)")
+    case(sc, "lean form, SX (no shipped kernels)", lean=True, compile=False)
     ipopt_split(load_scenario(ROOT / "problems" / "sweep_paper.toml"))
     if args.fatrop:
         s6 = sc.replace({"solver.tol": 1e-6})

@@ -382,7 +382,8 @@ def test_overlapping_ramps_plan_on_the_ramp_ramp_reference(paper):
     p = plan(sc, intervals=40)
     assert p.duration == pytest.approx(1.0, abs=1e-12)
     ref = sc.sweep.reference(p.t)
-    assert np.abs(p.angle - ref).max() <= sc.sweep.tolerance + 1e-9
+    # within the band, up to IPOPT's bound relaxation (bound_relax_factor 1e-8)
+    assert np.abs(p.angle - ref).max() <= sc.sweep.tolerance + 1e-8
     assert math.degrees(p.angle[0]) == pytest.approx(-10.0) and math.degrees(
         p.angle[-1]
     ) == pytest.approx(10.0)
@@ -410,8 +411,14 @@ def test_custom_derivatives_equal_casadi_ad():
             "collocation.scheme": "legendre",
         }
     )
-    for s in (sc, load_scenario(PROBLEMS / "oscillation_pitch.toml")):
-        nlp = NLP(s.robot, layout(s, 3 if s.sweep.kind == "oscillation" else None), compile=False)
+    osc = load_scenario(PROBLEMS / "oscillation_pitch.toml")
+    sweep = load_scenario(PROBLEMS / "sweep_paper.toml")
+    # the default form, and the lean one (substituted node accelerations, shared Radau ends,
+    # wire-speed rows not repeated) on a fixed-duration Radau sweep and a periodic one
+    for s, lean in ((sc, False), (osc, False), (osc, True), (sweep, True)):
+        K = 3 if s.sweep.kind == "oscillation" else (4 if lean else None)
+        nlp = NLP(s.robot, layout(s, K), compile=False, lean=lean)
+        assert nlp.shared_end == lean
         x, p, g, f = (nlp.nlp[k] for k in ("x", "p", "g", "f"))
         rng = np.random.default_rng(1)
         xv = rng.normal(size=nlp.nx) * 0.1

@@ -54,16 +54,13 @@ def test_same_objective_and_constraints(pair):
     # the same tension, wire-speed and residual rows, named by the index maps of each form
     for name in ("ig_t", "ig_v"):
         np.testing.assert_array_equal(g1[getattr(stage, name)], g0[getattr(plain, name)])
-    # the plain form has no continuity rows (z_k+1 is the last Radau node); in the stage form
-    # they vanish at the mapped point, and so do the tp gap rows (tp = shifted tau)
-    assert plain.shared_end and not stage.shared_end
-    K, n = plain.K, plain.n  # continuity and tp rows, and wire speeds at tau = 0 for k >= 1
-    assert plain.ng == stage.ng - K * (12 + n) - (K - 1) * n
-    cont = stage.GR[:12].T.ravel()
-    np.testing.assert_array_equal(g1[cont], 0.0)
+    # the stage form adds the tp gap rows, which vanish at the mapped point (tp = shifted tau)
+    assert not plain.shared_end and not stage.shared_end
+    assert plain.ng == stage.ng - plain.K * plain.n
     np.testing.assert_array_equal(g1[stage.ig_tp.ravel()], 0.0)
-    eq0, eq1 = g0[plain.ig_eq], g1[stage.ig_eq]
-    np.testing.assert_allclose(np.sort(eq1[eq1 != 0]), np.sort(eq0[eq0 != 0]), rtol=1e-12)
+    keep = np.ones(stage.ng, bool)
+    keep[stage.ig_tp.ravel()] = False
+    np.testing.assert_allclose(g1[keep], g0, rtol=0, atol=1e-9)
 
 
 def test_custom_derivatives_equal_casadi_ad(pair):

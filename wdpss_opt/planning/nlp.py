@@ -3,16 +3,21 @@
 Decision variables, stage by stage (interval k = 0..K-1, then the final state):
 ``z_k = (X_k, Xd_k)`` (12) at the interval start, ``tau_k`` (n, constant on the interval),
 ``Z_kj`` (12 each) at the collocation nodes j = 1..d, and the accelerations ``a_kp`` (6 each) at
-the *check points* p that are not collocation nodes: tau = 0 and, for Legendre, tau = 1 (tau
-jumps there, so the acceleration does too). At the nodes the acceleration is the derivative of
-the rate polynomial, ``a_j = sum_r C_rj Xd_r / h``, substituted rather than a variable. With
-Radau the last node is tau = 1, so ``z_k+1`` *is* that node: one variable, no continuity row
-(:attr:`NLP.shared_end`). Free phase durations enter as one step length h per phase, after the
-stages. (Eliminating the node accelerations and the end copies takes the paper sweep from 8 012
-variables and 13 600 rows to 5 012 and 9 808: docs/planning.md, "Where the time goes".)
+the *check points* p: tau = 0, the collocation nodes and, for Legendre, tau = 1. Free phase
+durations enter as one step length h per phase, after the stages.
 
-Constraints per interval: the collocation equations ``sum_r C_rj X_r = h Xd_j`` (linear in the
-node values), the implicit Eq. 6 wrench residual
+Lean form (``lean=True``, not the default): the acceleration is a variable only at the check
+points that are not nodes (tau = 0, and tau = 1 for Legendre, where it jumps with tau); at the
+nodes it is the derivative of the rate polynomial, ``a_j = sum_r C_rj Xd_r / h``, substituted;
+with Radau ``z_k+1`` *is* the last node (:attr:`NLP.shared_end`: one variable, no continuity
+row) and the wire-speed rows at tau = 0, which see the same state as the previous interval's
+last node, are not repeated. The paper sweep goes from 8012 variables and 13 600 rows to 5012 and
+9808, IPOPT's linear algebra falls by a third and a warm start takes 7 iterations instead of 11,
+but an infeasible request takes IPOPT 4.5x as many iterations to detect (689 against 151 on the
+notebook's 2 cm/s wire-speed case): docs/planning.md, "Where the time goes".
+
+Constraints per interval: the collocation equations ``sum_r C_rj X_r = h Xd_j`` and
+``sum_r C_rj Xd_r = h a_j`` (linear in the node values), the implicit Eq. 6 wrench residual
 ``robot.functions["residual"](X_p, Xd_p, a_p, tau_k, w_aero(X_p, V)) = 0`` at every check point
 (no 6 x 6 solve in the NLP: this is what keeps the Hessian cheap), continuity
 ``z_{k+1} = sum_r D_r z_r`` (Legendre, or the stage form), and the path constraints at every
@@ -122,10 +127,15 @@ class NLP:
     """
 
     def __init__(
-        self, robot: Robot, lay: Layout, compile: bool | None = None, stages: bool = False
+        self,
+        robot: Robot,
+        lay: Layout,
+        compile: bool | None = None,
+        stages: bool = False,
+        lean: bool = False,
     ) -> None:
         t0 = time.perf_counter()
-        self.robot, self.layout, self.stages = robot, lay, stages
+        self.robot, self.layout, self.stages, self.lean = robot, lay, stages, lean
         n, d, K = robot.n_wires, lay.degree, lay.K
         self.n, self.d, self.K = n, d, K
         tau_n = np.array(nodes(d, lay.scheme))
@@ -136,19 +146,19 @@ class NLP:
         self.phase_of = np.concatenate([[i] * p.K for i, p in enumerate(lay.phases)])
         self.free_phases = [i for i, p in enumerate(lay.phases) if p.free]
         self.fixed_phases = [i for i, p in enumerate(lay.phases) if not p.free]
-        # accelerations that are variables: at the check points that are not collocation nodes
-        # (tau = 0 and, for Legendre, tau = 1); at the nodes they are the derivative of the
-        # rate polynomial, sum_r C_rj Xd_r / h, substituted in the interval function. With a
-        # free duration h is a variable and 1/h is hard on Newton (a dwell took 127 iterations
-        # instead of 10): there the node accelerations stay variables with h a_j = sum C Xd.
-        self.substitute_a = not self.free_phases
+        # lean: the accelerations are variables only at the check points that are not
+        # collocation nodes (tau = 0 and, for Legendre, tau = 1); at the nodes they are the
+        # derivative of the rate polynomial, sum_r C_rj Xd_r / h, substituted in the interval
+        # function. With a free duration h is a variable and 1/h is hard on Newton (a dwell
+        # took 127 iterations instead of 10): there they stay variables with h a_j = sum C Xd.
+        self.substitute_a = lean and not self.free_phases
         self.free_a = (
             np.array([0] + ([m - 1] if m > d + 1 else [])) if self.substitute_a else np.arange(m)
         )
         self.C, self.D, self.B = coefficients(d, lay.scheme)
-        # Radau's last node is tau = 1: there z_k+1 *is* that node (one variable, no continuity
+        # lean: Radau's last node is tau = 1, so z_k+1 *is* that node (one variable, no continuity
         # row). The stage form keeps them apart (fatrop's x_k+1 must follow u_k).
-        self.shared_end = lay.scheme == "radau" and not stages
+        self.shared_end = lean and lay.scheme == "radau" and not stages
         v = Vars()
         iz, itp, itau, iZ, ia = [v.add(12)], [], [], [], []
         for k in range(K):
@@ -546,10 +556,6 @@ def solver_options(
             "mu_strategy": "adaptive",
             "linear_solver": "mumps",
             "mumps_pivot_order": 0,
-            # MUMPS's own row/column scaling costs a third of each factorisation here and changes
-            # no iterate on the shipped sweeps (docs/planning.md, "Where the time goes")
-            "mumps_permuting_scaling": 0,
-            "mumps_scaling": 0,
         }
         if warm:
             ip.update(
@@ -576,9 +582,12 @@ def solver_options(
     }
 
 
-def nlp_for(robot: Robot, lay: Layout, compile: bool | None = None, stages: bool = False) -> NLP:
+def nlp_for(
+    robot: Robot, lay: Layout, compile: bool | None = None, stages: bool = False, lean: bool = False
+) -> NLP:
     """The NLP of (robot, layout shape), built once and cached per robot (see
-    :mod:`.compiled` for ``compile``; ``stages``: the stage form fatrop needs)."""
+    :mod:`.compiled` for ``compile``; ``stages``: the stage form fatrop needs; ``lean``: the
+    form with fewer variables, see the module docstring)."""
     return robot.derived(
-        ("nlp", lay.key, compile, stages), lambda: NLP(robot, lay, compile, stages)
+        ("nlp", lay.key, compile, stages, lean), lambda: NLP(robot, lay, compile, stages, lean)
     )

@@ -33,7 +33,9 @@ class Planner:
     ``planner = Planner(scenario); plan = planner.solve()``; then
     ``planner.solve(scenario.replace({"wind_speed": 20.0}), warm=True)`` reuses the NLP (same
     shape) and starts from the last solution (primal and dual). ``compile``: see
-    :mod:`wdpss_opt.planning.compiled` (None: use a cached compiled library if there is one).
+    :mod:`wdpss_opt.planning.compiled` (None: use a shipped or cached compiled library if there
+    is one). ``lean``: the NLP with fewer variables (see :mod:`wdpss_opt.planning.nlp`): faster
+    feasible solves, slower detection of an infeasible request.
     """
 
     def __init__(
@@ -42,6 +44,7 @@ class Planner:
         intervals: int | None = None,
         solver: str | None = None,
         compile: bool | None = None,
+        lean: bool = False,
     ) -> None:
         self.scenario = scenario
         self.intervals = intervals
@@ -49,7 +52,7 @@ class Planner:
         self.layout: Layout = layout(scenario, intervals)
         t0 = time.perf_counter()
         stages = self.solver_name == "fatrop"  # the stage form (see nlp)
-        self.nlp: NLP = nlp_for(scenario.robot, self.layout, compile, stages)
+        self.nlp: NLP = nlp_for(scenario.robot, self.layout, compile, stages, lean and not stages)
         self.build_time = time.perf_counter() - t0
         self.last: dict | None = None
         self.derivatives = "custom"  # see NLP.solver (the benchmark compares the others)
