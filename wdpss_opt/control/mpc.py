@@ -267,25 +267,24 @@ def _pose_sym(robot, X, Xd) -> tuple:
     return X[:3], R, Xd[:3], ca.mtimes(f["euler_rate_map"](X), Xd[3:])
 
 
+def _lin(name: str, ins: list, jacobians: list) -> ca.Function:
+    """``(X, Xd, tau, w) -> (Fq, Fqd, Fu, Tq, Tqd, Tu)``, dense, of one attitude chart."""
+    return ca.Function(
+        name,
+        ins,
+        [ca.densify(o) for o in jacobians],
+        ["X", "Xd", "tau", "w"],
+        ["Fq", "Fqd", "Fu", "Tq", "Tqd", "Tu"],
+    )
+
+
 def _build_functions(robot) -> dict[str, ca.Function]:
     X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
     tau, w = ca.SX.sym("tau", robot.n_wires), ca.SX.sym("w", 6)
     f = robot.functions["forward_dynamics"](X, Xd, tau, w)
     t = robot.functions["tensions"](X, Xd, tau, w)
-    outs = [
-        ca.jacobian(f, X),
-        ca.jacobian(f, Xd),
-        ca.jacobian(f, tau),
-        ca.jacobian(t, X),
-        ca.jacobian(t, Xd),
-        ca.jacobian(t, tau),
-    ]
-    lin = ca.Function(
-        "mpc_lin",
-        [X, Xd, tau, w],
-        [ca.densify(o) for o in outs],
-        ["X", "Xd", "tau", "w"],
-        ["Fq", "Fqd", "Fu", "Tq", "Tqd", "Tu"],
+    lin = _lin(
+        "mpc_lin", [X, Xd, tau, w], [ca.jacobian(e, v) for e in (f, t) for v in (X, Xd, tau)]
     )
     ev = ca.Function(
         "mpc_eval",
@@ -357,13 +356,7 @@ def _build_so3(robot) -> dict[str, ca.Function]:
     fc = ca.vertcat(nud[:3] - nud_r[:3], ca.mtimes(R.T, nud[3:] - nud_r[3:] + ca.cross(om, wr)))
     jac = [ca.jacobian(e, v) for e in (fc, t) for v in (dq, dqd, u)]
     jac = ca.substitute(jac, [dq, dqd, u], [ca.DM.zeros(6), ca.DM.zeros(6), tau])
-    lin = ca.Function(
-        "mpc_so3_lin",
-        [X, Xd, tau, w],
-        [ca.densify(o) for o in jac],
-        ["X", "Xd", "tau", "w"],
-        ["Fq", "Fqd", "Fu", "Tq", "Tqd", "Tu"],
-    )
+    lin = _lin("mpc_so3_lin", [X, Xd, tau, w], jac)
     # chart coordinates of a state about a reference state
     Xr, Xdr = ca.SX.sym("Xr", 6), ca.SX.sym("Xdr", 6)
     p, Rm, v, omega = _pose_sym(robot, X, Xd)
