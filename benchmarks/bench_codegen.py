@@ -162,6 +162,71 @@ def _run_harness(robot: Robot, data: np.ndarray, seconds: float) -> tuple[dict, 
     return values, skipped
 
 
+#: A loop calling ``wdpss_pd_step`` once per record of the benchmark's data file (the layout of
+#: :func:`_records`), for callgrind (``--toggle-collect=wdpss_pd_step``).
+_PD_COUNT_DRIVER = r"""
+#include <stdio.h>
+#include "wdpss.h"
+int main(int argc, char **argv)
+{
+    static double d[1000 * 38];
+    double zero[6] = {0.0}, tau[WDPSS_N_WIRES], sum = 0.0;
+    int k, n;
+    FILE *f = argc > 1 ? fopen(argv[1], "rb") : NULL;
+    if (f == NULL) {
+        return 2;
+    }
+    n = (int)(fread(d, sizeof(double), 1000 * 38, f) / 38);
+    fclose(f);
+    for (k = 0; k < n; ++k) {
+        const double *r = d + 38 * k;
+        wdpss_pd_step(r, r + 12, r + 26, r + 32, zero, tau, NULL, NULL, NULL);
+        sum += tau[0];
+    }
+    printf("%d %.17g\n", n, sum);
+    return 0;
+}
+"""
+
+
+def pd_step_instructions(robot: Robot, data: np.ndarray, cflags: str = "-O2") -> dict | None:
+    """Instructions per ``wdpss_pd_step`` call counted by callgrind over the records ``data``
+    (machine-independent, unlike wall times): the library built with ``cflags``; None when
+    valgrind is not installed. The command is in the result."""
+    import shutil
+
+    if shutil.which("valgrind") is None:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        lib = tmp / "wdpss"
+        generate(robot, lib)
+        build(lib, ("libwdpss.a",), cflags=cflags)
+        (tmp / "drv.c").write_text(_PD_COUNT_DRIVER)
+        exe, rec = tmp / "drv", tmp / "data.bin"
+        rec.write_bytes(np.ascontiguousarray(data[:1000]).tobytes())
+        cc = ["cc", "-std=c99", *cflags.split(), "-o", str(exe), str(tmp / "drv.c"), f"-I{lib}"]
+        subprocess.run([*cc, str(lib / "libwdpss.a"), "-lm"], check=True, capture_output=True)
+        out = tmp / "callgrind.out"
+        cmd = ["valgrind", "--tool=callgrind", "--toggle-collect=wdpss_pd_step"]
+        cmd += [f"--callgrind-out-file={out}", str(exe), str(rec)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:  # e.g. an instruction valgrind does not know (-march=native)
+            return {"cflags": cflags, "error": proc.stderr.strip().splitlines()[-1:]}
+        total = next(
+            int(line.split()[1])
+            for line in out.read_text().splitlines()
+            if line.startswith("summary:")
+        )
+    calls = min(len(data), 1000)
+    return {
+        "cflags": cflags,
+        "instructions_per_step": total / calls,
+        "calls": calls,
+        "command": " ".join(cmd[:3]) + " <loop calling wdpss_pd_step on the records>",
+    }
+
+
 def _python_rows(robot: Robot, data: np.ndarray, repeats: int) -> dict:
     from wdpss_opt.control import min_norm_nullspace, paper_pd_function
     from wdpss_opt.evaluators import FastFunction
@@ -455,6 +520,7 @@ def run(quick: bool = False) -> dict:
     ) / 1e3
     mpc_step_ms = rows[_C_STEP]["median"] / 1e6
     pd_us = rows["C PD step (law + exact v)"]["median"] / 1e3
+    pd_count = {f: pd_step_instructions(robot, data, f) for f in ("-O2", "-O2 -march=x86-64-v3")}
     accuracy = {
         k: values[k][0]
         for k in ("osqp_maxdiff", "osqp_fail", "qrqp_maxdiff", "qrqp_fail")
@@ -504,6 +570,7 @@ def run(quick: bool = False) -> dict:
                 "PD step": rows[baseline]["median"] / rows["C PD step (law + exact v)"]["median"],
             },
             "cflags": " ".join(CFLAGS),
+            "pd_step_instructions": pd_count,
             "mpc_qp": mpc_extra,
             "mpc_step": step_extra,
         },
@@ -529,6 +596,8 @@ def main(argv: list[str]) -> None:
         "speed-up of C over Python:",
         {k: round(v, 1) for k, v in res["extra"]["speedup_vs_python"].items()},
     )
+    for flags, count in res["extra"]["pd_step_instructions"].items():
+        print(f"PD step instructions (callgrind, {flags}):", count)
     print("MPC QP (C and Python OSQP, same sequence):", res["extra"]["mpc_qp"])
     print("MPC step (C and Python, same states):", res["extra"]["mpc_step"])
     for case in res["skipped"]:

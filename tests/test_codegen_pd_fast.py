@@ -1,18 +1,28 @@
-"""The generated PD step (one QR of J for the pseudo-inverse and the null space, the dynamics
-solved by Cholesky in C) against the Python PaperPD computation, on many random states.
+"""The generated PD step (one QR of J for the pseudo-inverse, the mass matrix and the null
+space, the dynamics solved by Cholesky in C, the angle errors wrapped in C) against the Python
+PaperPD computation, on many random states.
 
 The reference is what :class:`wdpss_opt.control.PaperPD` computes each period:
-``paper_pd_function`` (tau0, t_pred, J^T), an SVD null-space basis and ``min_norm_nullspace``.
+``paper_pd_function`` (tau0, t_pred, J^T), an SVD null-space basis and ``min_norm_nullspace``;
+for the C angle wrap ``pd_wrap``, :func:`wdpss_opt.rotations.wrap_angles_sym` (the law's wrap,
+``atan2(sin d, cos d)``) evaluated by CasADi.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import shutil
+import subprocess
+
+import casadi as ca
 import numpy as np
 import pytest
 
+from wdpss_opt import Robot
 from wdpss_opt.codegen import build, generate, run_binary
 from wdpss_opt.codegen.pd import DEFAULT_KP, DEFAULT_KV
 from wdpss_opt.control import min_norm_nullspace, paper_pd_function
+from wdpss_opt.rotations import wrap_angles_sym
 
 OK, INFEASIBLE = 0, 1
 REL = 1e-9
@@ -24,6 +34,8 @@ def pd_eval(tmp_path_factory, robot):
     generate(robot, folder)
     log = build(folder, ("wdpss_eval",))
     assert log.warnings == []
+    # the paper rig's winches are equal: the mass matrix comes from the QR (m R^T R)
+    assert "#define PD_EQUAL_INERTIA 1" in (folder / "wdpss.c").read_text()
     return folder / "wdpss_eval"
 
 
@@ -95,3 +107,145 @@ def test_pd_step_reports_infeasible_as_python_does(robot, pd_eval):
     _close(out[:, 9:17], tau0, REL)  # the law's part is still reported
     _close(out[:, 17:25], t_pred, REL)
     _close(out[10:, 1:9], tau[10:], REL)
+
+
+# --------------------------------------------------------------------------- the C angle wrap
+WRAP_HARNESS = r"""
+#include <stdio.h>
+#include "wdpss.c" /* pd_wrap is static: compiled into this test program */
+int main(void)
+{
+    double d, r;
+    while (fread(&d, sizeof d, 1, stdin) == 1) {
+        r = pd_wrap(d);
+        fwrite(&r, sizeof r, 1, stdout);
+    }
+    return 0;
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def wrap_exe(pd_eval):
+    folder = pd_eval.parent
+    (folder / "wrap_harness.c").write_text(WRAP_HARNESS)
+    exe = folder / "wrap_harness"
+    cmd = ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-I", str(folder), "-o", str(exe)]
+    cmd += [str(folder / "wrap_harness.c"), str(folder / "libwdpss.a"), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0 and "warning" not in proc.stderr, proc.stderr
+    return exe
+
+
+def _c_wrap(exe, d):
+    proc = subprocess.run([str(exe)], input=d.tobytes(), capture_output=True, check=True)
+    return np.frombuffer(proc.stdout, dtype=np.float64)
+
+
+def _edge_values():
+    """Doubles next to the odd multiples of pi (the jumps of the wrap), to the bounds of the C
+    fast paths (|d| = 3, |d - 2 pi k| = 3, |d| = 1e5), and random ones."""
+    rng = np.random.default_rng(15)
+    out = [0.0, -0.0, 1e-300, -1e-300, 3.0, -3.0, 1e5, -1e5, 1e5 + 1e-9, 1e12, -1e12]
+    for m in (1, 3, 5, 7, 101, 100001):
+        for sign in (1.0, -1.0):
+            c = sign * m * np.pi
+            lo, hi = c, c
+            for _ in range(4):
+                lo, hi = np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+                out += [lo, hi]
+            out += [c, c + 1e-9, c - 1e-9, c + 0.1, c - 0.1, c + 0.2, c - 0.2]
+    for k in (1, 2, 3, 1000):
+        for c in (2 * np.pi * k + 3.0, 2 * np.pi * k - 3.0, 3.0, -3.0):
+            for s in (1.0, -1.0):
+                x = s * c
+                out += [x, np.nextafter(x, np.inf), np.nextafter(x, -np.inf)]
+    out += (
+        list(rng.uniform(-20, 20, 3000))
+        + list(rng.uniform(-1e5, 1e5, 1000))
+        + list(rng.uniform(-1e7, 1e7, 100))
+    )
+    return np.array(out)
+
+
+def test_c_angle_wrap_is_the_python_wrap(wrap_exe):
+    d = _edge_values()
+    c = _c_wrap(wrap_exe, d)
+    x = ca.SX.sym("d")
+    py = np.array(ca.Function("wrap", [x], [wrap_angles_sym(x)]).map(len(d))(d)).ravel()
+    assert np.all(np.abs(c) <= np.pi)
+    # everywhere: the same angle to rounding (the C reduces d - 2 pi k in two exact parts)
+    err = np.abs(c - py)
+    assert err.max() <= 1e-15, f"worst {err.max():.3g} at d = {d[err.argmax()]!r}"
+    # within 0.14 rad of a jump (and beyond 1e5) the C evaluates the formula itself: the same
+    # side of the jump, bit for bit
+    k = np.round((d - np.pi) / (2 * np.pi))
+    near_jump = (np.abs(d - (2 * k + 1) * np.pi) < 0.13) | (np.abs(d) > 1e5)
+    assert near_jump.sum() > 100
+    np.testing.assert_array_equal(c[near_jump], py[near_jump])
+    # on both sides of pi the wrap jumps from about pi to about -pi, as Python's
+    above = (d > 0) & (np.abs(d - np.pi) < 1e-14)
+    assert set(np.sign(c[above])) == {-1.0, 1.0}
+
+
+def test_pd_step_with_angle_errors_at_the_jump(robot, pd_eval):
+    """Angle errors a few ulps either side of +/-pi and +/-3 pi: C and Python take the same side
+    (a 2 pi slip would change tau0 by about 100 N m * 2 pi through the gain)."""
+    data = _states(robot, 40, 3)
+    data[:, 24:30] = 0.0
+    edges = []
+    for c in (np.pi, -np.pi, 3 * np.pi, -3 * np.pi):
+        lo, hi = np.nextafter(c, -np.inf), np.nextafter(c, np.inf)
+        edges += [c, lo, hi, np.nextafter(hi, np.inf), np.nextafter(lo, -np.inf)]
+    for k in range(len(data)):
+        i = 3 + k % 3
+        data[k, i] = 0.0  # X angle 0: X_ref - X is the edge value exactly
+        data[k, 12 + i] = edges[k % len(edges)]
+    out, _ = run_binary(pd_eval, "pd_step", data, 24)
+    tau, tau0, t_pred, ok = _python(robot, data)
+    np.testing.assert_array_equal(out[:, 0], np.where(ok, OK, INFEASIBLE))
+    _close(out[:, 9:17], tau0, REL)
+    _close(out[:, 17:25], t_pred, REL)
+    _close(out[ok, 1:9], tau[ok], REL)
+
+
+# --------------------------------------------------------------------------- unequal inertias
+def test_pd_step_with_unequal_actuator_inertias(robot, tmp_path):
+    """The mass-matrix path for actuator inertias that differ (J^T diag(m) J from J, not from
+    the QR), against Python on a rig whose winches differ."""
+    g = robot.geometry
+    inertia = g.actuator_inertia * np.linspace(0.5, 2.0, g.n_wires)
+    other = Robot(dataclasses.replace(g, actuator_inertia=inertia))
+    folder = tmp_path / "unequal"
+    generate(other, folder)
+    assert "#define PD_EQUAL_INERTIA 0" in (folder / "wdpss.c").read_text()
+    build(folder, ("wdpss_eval",), cflags="-O0")  # the numbers do not depend on it; builds fast
+    data = _states(other, 300, 11)
+    out, _ = run_binary(folder / "wdpss_eval", "pd_step", data, 24)
+    tau, tau0, t_pred, ok = _python(other, data)
+    np.testing.assert_array_equal(out[:, 0], np.where(ok, OK, INFEASIBLE))
+    _close(out[:, 9:17], tau0, REL)
+    _close(out[:, 17:25], t_pred, REL)
+    _close(out[ok, 1:9], tau[ok], REL)
+
+
+# --------------------------------------------------------------------------- the pair fallback
+def test_scalar_fallback_of_the_pairs_gives_the_same_bits(robot, pd_eval, tmp_path):
+    """wdpss_tension.c's two-double helpers as a struct (-DWDPSS_NO_VECTOR_EXT, what a compiler
+    without gcc / clang vector extensions builds) against the vector build: the same numbers,
+    bit for bit, for the PD step and the tension distribution."""
+    other = tmp_path / "no_vector"
+    shutil.copytree(pd_eval.parent, other)
+    build(other, ("clean", "wdpss_eval"), cflags="-O0 -DWDPSS_NO_VECTOR_EXT")
+    data = _states(robot, 300, 5)
+    vec, _ = run_binary(pd_eval, "pd_step", data, 24)
+    sca, _ = run_binary(other / "wdpss_eval", "pd_step", data, 24)
+    np.testing.assert_array_equal(vec, sca)
+    assert (vec[:, 0] == OK).mean() > 0.9
+    poses = np.hstack([data[:, :6], data[:, 24:30]])
+    vec, _ = run_binary(pd_eval, "distribute", poses, 20)
+    sca, _ = run_binary(other / "wdpss_eval", "distribute", poses, 20)
+    np.testing.assert_array_equal(vec[:, :2], sca[:, :2])  # codes and wires
+    ok = vec[:, 0] == OK  # (the info fields of a failed solve are unspecified)
+    np.testing.assert_array_equal(vec[ok], sca[ok])
+    assert ok.mean() > 0.5

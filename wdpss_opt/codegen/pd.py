@@ -11,19 +11,25 @@ model predicts under tau0, and the null-space term ``v = argmin |v|`` s.t. ``J^T
 ``WDPSS_INFEASIBLE`` (Python's PaperPD then uses the least-violating v).
 
 How the C computes it (issue 15: one factorisation instead of two symbolic inverses and a second
-QR). The CasADi part ``wdpss_ca_pd_terms`` gives only formulas of the model, no solve: ``J`` and
-``Q`` (:func:`wdpss_opt.control.paper_pd.pd_force_sym`, the law's one home) and the terms of the
-dynamics from the model's ``inverse_dynamics`` (wire wrench ``w(Xdd)``, actuator forces
-``f(Xdd) = f0 + diag(m) J Xdd``, both affine in the pose acceleration). The wire balance
+QR). The C wraps the angle errors itself (``pd_wrap``, the translation of
+:func:`wdpss_opt.rotations.wrap_angles_sym` without libm away from the jumps at odd multiples of
+pi) and passes the wrapped pose error ``e`` to the CasADi part ``wdpss_ca_pd_terms``, which gives
+only formulas of the model, no solve: ``J`` and ``Q`` (from
+:func:`wdpss_opt.control.paper_pd.pd_force_sym`, the law's one home, see :func:`pd_terms_sym`) and
+the terms of the dynamics from the model's ``inverse_dynamics`` (wire wrench ``w(Xdd)``, actuator
+forces ``f(Xdd) = f0 + diag(m) J Xdd``, both affine in the pose acceleration). The wire balance
 ``w(Xdd) = A (tau0 + f(Xdd))`` premultiplied by ``diag(I, E)^T`` (``diag(I, E)^T A = -J^T``) and
 ``-J^T tau0 = Q`` give the symmetric positive definite system
 
     (M0 + J^T diag(m) J) Xdd = g - J^T f0,   M0 = diag(I, E)^T dw/dXdd,
-    g = Q - diag(I, E)^T w(0),   t_pred = tau0 + f0 + diag(m) J Xdd,
+    g = Q - diag(I, E)^T w(0),   t_pred = tau0 + f0 + diag(m) J Xdd.
 
-which the C solves by Cholesky; ``wdpss_pinv_box`` then factorises ``J`` once (Householder QR):
-``tau0 = -Q1 R^-T Q`` and the null space ``Q2`` of the exact polygon search for v. The numbers are
-the Python controller's to rounding (``tests/test_codegen_pd_fast.py``).
+In ``wdpss_tension.c``: ``wdpss_pinv_factor`` makes one Householder QR ``J = Q1 R``;
+``wdpss_pinv_dynamics`` adds ``J^T diag(m) J`` (``m R^T R`` when all actuator inertias are equal,
+``PD_EQUAL_INERTIA``) and solves the system by Cholesky; ``wdpss_pinv_solve`` gives ``tau0 = -Q1
+R^-T Q`` and the null space ``Q2`` of the exact polygon search for v, in one pass over the
+reflectors. The numbers are the Python controller's to rounding
+(``tests/test_codegen_pd_fast.py``).
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ import numpy as np
 from ..control import gain_matrix
 from ..control.paper_pd import pd_force_sym
 from ..model import Robot
-from .common import template
+from .common import CodegenError, template
 from .ctext import c_array, function_doc
 from .functions import PREFIX, CFunction, Port, check_ports
 
@@ -57,10 +63,27 @@ class PDFunction(CFunction):
 
 def pd_terms_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray):
     """Inputs, input names and outputs ``(J, Q, M0 packed upper, g, f0)`` of the CasADi part
-    (see the module docstring)."""
+    (see the module docstring).
+
+    The pose error enters already wrapped (input ``e``, wrapped by the C, ``pd_wrap``): ``Q`` of
+    :func:`~wdpss_opt.control.paper_pd.pd_force_sym` (the law's one home) is
+    ``Q(X_ref) = Q|_{X_ref = X} + K e``, ``K = dQ/dX_ref`` (its error term ``K_P e`` with ``e``
+    the wrapped ``X_ref - X``, whose derivative is 1 at ``X_ref = X``), exactly, as long as the
+    law is affine in the wrapped error with a constant ``K``: checked here
+    (:class:`~wdpss_opt.codegen.common.CodegenError` if not) and, on random states with angle
+    errors beyond pi, against the Python controller by ``tests/test_codegen_pd_fast.py``.
+    """
     X, Xd = ca.SX.sym("X", 6), ca.SX.sym("Xd", 6)
     Xr, Xdr, w_load = ca.SX.sym("X_ref", 6), ca.SX.sym("Xd_ref", 6), ca.SX.sym("w_load", 6)
-    J, Ef, Q = pd_force_sym(robot, Kp, Kv, X, Xd, Xr, Xdr, w_load)
+    e = ca.SX.sym("e", 6)
+    J, Ef, Q_ref = pd_force_sym(robot, Kp, Kv, X, Xd, Xr, Xdr, w_load)
+    K = ca.substitute(ca.jacobian(Q_ref, Xr), Xr, X)
+    if ca.depends_on(K, ca.vertcat(X, Xd, Xr, Xdr, w_load)):
+        raise CodegenError(
+            "pd_force_sym: the PD law is no longer affine in the wrapped pose error with a "
+            "constant gain; the generated step (wdpss_opt.codegen.pd) must be adapted"
+        )
+    Q = ca.substitute(Q_ref, Xr, X) + ca.mtimes(K, e)
     Xdd = ca.SX.sym("Xdd", 6)
     w_wires, f_act = robot.functions["inverse_dynamics"](X, Xd, Xdd, w_load)
     zero = ca.DM.zeros(6)
@@ -69,15 +92,15 @@ def pd_terms_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray):
     f0 = ca.substitute(f_act, Xdd, zero)
     packed = ca.vertcat(*[M0[i, j] for j in range(6) for i in range(j + 1)])
     outs = [ca.densify(o) for o in (J, Q, packed, g, f0)]
-    return [X, Xd, Xr, Xdr, w_load], ["X", "Xd", "X_ref", "Xd_ref", "w_load"], outs
+    return [X, Xd, e, Xdr, w_load], ["X", "Xd", "e", "Xd_ref", "w_load"], outs
 
 
 def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> PDFunction:
     """The CasADi part of the PD step as :class:`PDFunction` ``wdpss_ca_pd_terms``.
 
-    ``pd_terms(X, Xd, X_ref, Xd_ref, w_load) -> (J, Q, M0, g, f0)``; gains as for
-    :func:`wdpss_opt.control.gain_matrix` (scalar, 2 values, 6 values or 6 x 6), default
-    :data:`DEFAULT_KP`, :data:`DEFAULT_KV`. The gains are compiled in.
+    ``pd_terms(X, Xd, e, Xd_ref, w_load) -> (J, Q, M0, g, f0)``, ``e`` the wrapped pose error;
+    gains as for :func:`wdpss_opt.control.gain_matrix` (scalar, 2 values, 6 values or 6 x 6),
+    default :data:`DEFAULT_KP`, :data:`DEFAULT_KV`. The gains are compiled in.
     """
     Kp = gain_matrix("Kp", DEFAULT_KP if Kp is None else Kp)
     Kv = gain_matrix("Kv", DEFAULT_KV if Kv is None else Kv)
@@ -88,7 +111,13 @@ def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> PDFunction:
     in_ports = (
         Port("X", 6, 1, "m, rad", "measured pose"),
         Port("Xd", 6, 1, "m/s, rad/s", "measured pose rate (Euler-angle rates)"),
-        Port("X_ref", 6, 1, "m, rad", "desired pose"),
+        Port(
+            "e",
+            6,
+            1,
+            "m, rad",
+            "pose error X_ref - X, angle errors wrapped to (-pi, pi] (wdpss_pd_step wraps them)",
+        ),
         Port("Xd_ref", 6, 1, "m/s, rad/s", "desired pose rate"),
         Port(
             "w_load",
@@ -147,7 +176,18 @@ def pd_header(pd: PDFunction, sizes: dict[str, int]) -> str:
 def pd_source(pd: PDFunction) -> str:
     """C source of the PD step (``wdpss_pd_law``, ``wdpss_pd_step``)."""
     text = template("pd_step.c.in").replace("@@MV@@", c_array(pd.actuator_inertia))
+    text = text.replace("@@EQUAL_INERTIA@@", _equal_inertia(pd.actuator_inertia))
     return text.replace("@@CA@@", pd.c_name).replace("@@N@@", _n(pd))
+
+
+def _equal_inertia(m: tuple[float, ...]) -> str:
+    """``#define PD_EQUAL_INERTIA 1`` when every actuator inertia is the same (then J^T diag(m)
+    J = m R^T R from the QR of J), else 0."""
+    if len(set(m)) == 1:
+        note, flag = "Every actuator inertia is the same: J^T diag(m) J = m R^T R.", 1
+    else:
+        note, flag = "Actuator inertias differ: J^T diag(m) J from J.", 0
+    return f"/* {note} */\n#define PD_EQUAL_INERTIA {flag}\n"
 
 
 def _n(pd: CFunction) -> str:

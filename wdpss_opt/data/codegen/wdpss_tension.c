@@ -25,6 +25,7 @@
  */
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 #include "wdpss.h"
 
@@ -59,6 +60,107 @@ static int finite_all(const double *x, int n)
     return acc == 0.0;
 }
 
+/* Two doubles handled as one: a 2-wide SIMD vector under gcc / clang (vector extensions, any
+ * target: where the CPU has no such vectors the compiler emits scalar code), else (or with
+ * -DWDPSS_NO_VECTOR_EXT) a struct. The arithmetic is the same, element by element, so the
+ * results do not depend on which (tests/test_codegen_pd_fast.py compares both builds). */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(WDPSS_NO_VECTOR_EXT)
+typedef double pair_d __attribute__((vector_size(16)));
+static pair_d pair_set(double a, double b)
+{
+    pair_d p = {a, b};
+    return p;
+}
+static pair_d pair_axpy(pair_d y, double a, pair_d x) { return y + a * x; }
+static pair_d pair_add(pair_d x, pair_d y) { return x + y; }
+static pair_d pair_sub(pair_d x, pair_d y) { return x - y; }
+static pair_d pair_scale(pair_d x, double a) { return a * x; }
+static pair_d pair_mul(pair_d x, pair_d y) { return x * y; }
+static pair_d pair_load(const double *x) /* unaligned */
+{
+    pair_d p;
+    memcpy(&p, x, sizeof p);
+    return p;
+}
+static void pair_store(double *x, pair_d p) { memcpy(x, &p, sizeof p); }
+static double pair_lo(pair_d p) { return p[0]; }
+static double pair_hi(pair_d p) { return p[1]; }
+#else
+typedef struct {
+    double lo, hi;
+} pair_d;
+static pair_d pair_set(double a, double b)
+{
+    pair_d p;
+    p.lo = a;
+    p.hi = b;
+    return p;
+}
+static pair_d pair_axpy(pair_d y, double a, pair_d x)
+{
+    return pair_set(y.lo + a * x.lo, y.hi + a * x.hi);
+}
+static pair_d pair_add(pair_d x, pair_d y) { return pair_set(x.lo + y.lo, x.hi + y.hi); }
+static pair_d pair_sub(pair_d x, pair_d y) { return pair_set(x.lo - y.lo, x.hi - y.hi); }
+static pair_d pair_scale(pair_d x, double a) { return pair_set(a * x.lo, a * x.hi); }
+static pair_d pair_mul(pair_d x, pair_d y) { return pair_set(x.lo * y.lo, x.hi * y.hi); }
+static pair_d pair_load(const double *x) { return pair_set(x[0], x[1]); }
+static void pair_store(double *x, pair_d p)
+{
+    x[0] = p.lo;
+    x[1] = p.hi;
+}
+static double pair_lo(pair_d p) { return p.lo; }
+static double pair_hi(pair_d p) { return p.hi; }
+#endif
+
+/* Are a[i], b[i], c[i] (NW each, NW even) all finite? As finite_all, in pairs. */
+static int finite_pairs(const double *a, const double *b, const double *c)
+{
+    pair_d acc = pair_set(0.0, 0.0);
+    int i;
+    UNROLL
+    for (i = 0; i < NW; i += 2) {
+        acc = pair_axpy(acc, 0.0, pair_load(a + i));
+        acc = pair_axpy(acc, 0.0, pair_load(b + i));
+        acc = pair_axpy(acc, 0.0, pair_load(c + i));
+    }
+    return pair_lo(acc) + pair_hi(acc) == 0.0;
+}
+
+/* sum_{i = k}^{NW - 1} a[i] b[i] (NW even): rows (i, i + 1) in pairs from the first even i,
+ * a first odd row alone; the order of the sums is fixed, the same on every compiler. */
+static inline double dot_from(const double *a, const double *b, int k)
+{
+    pair_d acc = pair_set(0.0, 0.0);
+    double first = 0.0;
+    int i = k;
+    if (k % 2 != 0) {
+        first = a[k] * b[k];
+        i = k + 1;
+    }
+    UNROLL
+    for (; i < NW; i += 2) {
+        acc = pair_axpy(acc, 1.0, pair_mul(pair_load(a + i), pair_load(b + i)));
+    }
+    return first + (pair_lo(acc) + pair_hi(acc));
+}
+
+/* y[i] -= s x[i] for i = k .. NW - 1 (in pairs as dot_from). */
+static inline void axpy_from(double *y, double s, const double *x, int k)
+{
+    int i = k;
+    if (k % 2 != 0) {
+        y[k] -= s * x[k];
+        i = k + 1;
+    }
+    UNROLL
+    for (; i < NW; i += 2) {
+        pair_store(y + i, pair_axpy(pair_load(y + i), -s, pair_load(x + i)));
+    }
+}
+
+
 /* Householder QR of K (NW x NC, column-major, overwritten by the reflectors v_k stored in
  * K[k.., k] and R strictly above the diagonal). rdiag receives the diagonal of R, beta the
  * reflector scales (H_k = I - beta_k v_k v_k^T). Returns WDPSS_SINGULAR if a pivot is below
@@ -66,16 +168,11 @@ static int finite_all(const double *x, int n)
 static int householder_qr(double K[NW * NC], double rdiag[NC], double beta[NC])
 {
     double rmax = 0.0;
-    int k, i, c;
+    int k, c;
     UNROLL
     for (k = 0; k < NC; ++k) {
         double *col = K + k * NW;
-        double sigma = 0.0, alpha, x0, bk;
-        UNROLL
-        for (i = k; i < NW; ++i) {
-            sigma += col[i] * col[i];
-        }
-        sigma = sqrt(sigma);
+        double sigma = sqrt(dot_from(col, col, k)), alpha, x0, bk;
         if (sigma == 0.0) {
             return WDPSS_SINGULAR;
         }
@@ -89,16 +186,7 @@ static int householder_qr(double K[NW * NC], double rdiag[NC], double beta[NC])
         UNROLL
         for (c = k + 1; c < NC; ++c) {
             double *other = K + c * NW;
-            double s = 0.0;
-            UNROLL
-            for (i = k; i < NW; ++i) {
-                s += col[i] * other[i];
-            }
-            s *= bk;
-            UNROLL
-            for (i = k; i < NW; ++i) {
-                other[i] -= s * col[i];
-            }
+            axpy_from(other, bk * dot_from(col, other, k), col, k);
         }
     }
     UNROLL
@@ -110,10 +198,9 @@ static int householder_qr(double K[NW * NC], double rdiag[NC], double beta[NC])
     return WDPSS_OK;
 }
 
-/* z <- Q [y; 0] for R^T y = rhs (R upper triangular: R[i][c] = K[i + NW c] for i < c): the
- * minimum-norm solution of K^T z = rhs. */
-static void min_norm_solution(const double K[NW * NC], const double rdiag[NC],
-                              const double beta[NC], const double rhs[NC], double z[NW])
+/* z = [y; 0] for R^T y = rhs (R upper triangular: R[i][c] = K[i + NW c] for i < c). */
+static void r_transpose_solve(const double K[NW * NC], const double rdiag[NC],
+                              const double rhs[NC], double z[NW])
 {
     int i, k;
     UNROLL
@@ -127,51 +214,56 @@ static void min_norm_solution(const double K[NW * NC], const double rdiag[NC],
     }
     z[NC] = 0.0;
     z[NC + 1] = 0.0;
-    /* z <- H_0 H_1 ... H_5 z */
+}
+
+/* z <- Q [y; 0] for R^T y = rhs: the minimum-norm solution of K^T z = rhs. */
+static void min_norm_solution(const double K[NW * NC], const double rdiag[NC],
+                              const double beta[NC], const double rhs[NC], double z[NW])
+{
+    int k;
+    r_transpose_solve(K, rdiag, rhs, z);
     UNROLL
-    for (k = NC - 1; k >= 0; --k) {
+    for (k = NC - 1; k >= 0; --k) { /* z <- H_0 H_1 ... H_5 z */
         const double *v = K + k * NW;
-        double s = 0.0;
-        UNROLL
-        for (i = k; i < NW; ++i) {
-            s += v[i] * z[i];
-        }
-        s *= beta[k];
-        UNROLL
-        for (i = k; i < NW; ++i) {
-            z[i] -= s * v[i];
-        }
+        axpy_from(z, beta[k] * dot_from(v, z, k), v, k);
     }
 }
 
-/* The null-space basis Q2 = Q [0; I_2] (orthonormal columns n0, n1). */
-static void null_space(const double K[NW * NC], const double beta[NC], double n0[NW],
-                       double n1[NW])
+/* min_norm_solution and the null-space basis in one pass over the reflectors: z <- Q [y; 0]
+ * for R^T y = rhs, and the orthonormal columns (n0, n1) = Q2 = Q [0; I_2], the three vectors
+ * carried together. */
+static void solution_and_null_space(const double K[NW * NC], const double rdiag[NC],
+                                    const double beta[NC], const double rhs[NC], double z[NW],
+                                    double n0[NW], double n1[NW])
 {
+    pair_d n[NW];
     int i, k;
+    r_transpose_solve(K, rdiag, rhs, z);
+    UNROLL
+    for (i = 0; i < NC; ++i) {
+        n[i] = pair_set(0.0, 0.0);
+    }
+    n[NC] = pair_set(1.0, 0.0);
+    n[NC + 1] = pair_set(0.0, 1.0);
+    UNROLL
+    for (k = NC - 1; k >= 0; --k) { /* all three <- H_k (...) */
+        const double *v = K + k * NW;
+        pair_d sn = pair_set(0.0, 0.0);
+        UNROLL
+        for (i = k; i < NW; ++i) {
+            sn = pair_axpy(sn, v[i], n[i]);
+        }
+        axpy_from(z, beta[k] * dot_from(v, z, k), v, k);
+        sn = pair_scale(sn, -beta[k]);
+        UNROLL
+        for (i = k; i < NW; ++i) {
+            n[i] = pair_axpy(n[i], v[i], sn);
+        }
+    }
     UNROLL
     for (i = 0; i < NW; ++i) {
-        n0[i] = 0.0;
-        n1[i] = 0.0;
-    }
-    n0[NC] = 1.0;
-    n1[NC + 1] = 1.0;
-    UNROLL
-    for (k = NC - 1; k >= 0; --k) { /* both columns <- H_k (...) */
-        const double *v = K + k * NW;
-        double s0 = 0.0, s1 = 0.0;
-        UNROLL
-        for (i = k; i < NW; ++i) {
-            s0 += v[i] * n0[i];
-            s1 += v[i] * n1[i];
-        }
-        s0 *= beta[k];
-        s1 *= beta[k];
-        UNROLL
-        for (i = k; i < NW; ++i) {
-            n0[i] -= s0 * v[i];
-            n1[i] -= s1 * v[i];
-        }
+        n0[i] = pair_lo(n[i]);
+        n1[i] = pair_hi(n[i]);
     }
 }
 
@@ -452,8 +544,7 @@ int wdpss_box_qp(const double M[NC * NW], const double b[NC], const double t_min
         set_info(info, WDPSS_SINGULAR, -1);
         return WDPSS_SINGULAR;
     }
-    min_norm_solution(K, rdiag, beta, rhs, s0);
-    null_space(K, beta, nsp[0], nsp[1]);
+    solution_and_null_space(K, rdiag, beta, rhs, s0, nsp[0], nsp[1]);
     rc = polygon_nearest(s0, nsp[0], nsp[1], lo, hi, tol, best, &wire);
     if (rc != WDPSS_OK) {
         set_info(info, rc, wire);
@@ -475,53 +566,183 @@ static int pinv_box_failure(const double J[NW * NC], const double b[NC], const d
                                                                              : WDPSS_BAD_INPUT;
 }
 
-int wdpss_pinv_box(const double J[NW * NC], const double b[NC], const double d[NW],
-                   const double t_min[NW], const double t_max[NW], double x[NW], double x0[NW],
-                   double xd[NW], wdpss_qp_info *info)
-{
-    double K[NW * NC], rdiag[NC], beta[NC], nsp[2][NW], s0[NW];
-    double lo_x[NW], hi_x[NW], lo[NW], hi[NW], tol[NW], best[2];
-    int i, j, rc, wire;
+/* The QR of the PD step's solver, packed: qr[0 .. NW NC) the reflectors and R above the
+ * diagonal (column-major NW x NC, as householder_qr leaves K), qr[NW NC .. + NC) the diagonal
+ * of R, qr[NW NC + NC .. + NC) the reflector scales. */
+#define QR_RDIAG(qr) ((qr) + NW * NC)
+#define QR_BETA(qr) ((qr) + NW * NC + NC)
 
-    set_info(info, WDPSS_BAD_INPUT, -1);
+int wdpss_pinv_factor(const double J[NW * NC], double qr[NW * NC + 2 * NC])
+{
+    int i;
     UNROLL
-    for (j = 0; j < NW; ++j) {
-        if (isnan(t_min[j]) || isnan(t_max[j]) || !(t_min[j] < t_max[j])) {
-            set_info(info, WDPSS_BAD_INPUT, j);
-            return WDPSS_BAD_INPUT;
+    for (i = 0; i < NW * NC; i += 2) {
+        pair_store(qr + i, pair_load(J + i));
+    }
+    return householder_qr(qr, QR_RDIAG(qr), QR_BETA(qr));
+}
+
+/* Packed upper triangle, column by column: element (i, j), i <= j, at [i + j (j + 1) / 2]. */
+#define UP(i, j) ((i) + (j) * ((j) + 1) / 2)
+
+/* x = M^-1 r by Cholesky M = U^T U (M symmetric positive definite, packed upper, destroyed).
+ * Returns 0 if a pivot is not positive (or not a number). */
+static int cholesky_solve(double M[21], const double r[NC], double x[NC])
+{
+    double y[NC], inv[NC];
+    int i, j, k;
+    UNROLL
+    for (j = 0; j < NC; ++j) {
+        double p = M[UP(j, j)];
+        UNROLL
+        for (k = 0; k < j; ++k) {
+            p -= M[UP(k, j)] * M[UP(k, j)];
+        }
+        if (!(p > 0.0)) {
+            return 0;
+        }
+        inv[j] = 1.0 / sqrt(p);
+        UNROLL
+        for (i = j + 1; i < NC; ++i) { /* row j of U */
+            double u = M[UP(j, i)];
+            UNROLL
+            for (k = 0; k < j; ++k) {
+                u -= M[UP(k, j)] * M[UP(k, i)];
+            }
+            M[UP(j, i)] = u * inv[j];
         }
     }
-    for (i = 0; i < NW * NC; ++i) {
-        K[i] = J[i];
-    }
-    if (householder_qr(K, rdiag, beta) != WDPSS_OK) {
-        rc = pinv_box_failure(J, b, d, WDPSS_SINGULAR);
-        set_info(info, rc, -1);
-        return rc;
-    }
-    min_norm_solution(K, rdiag, beta, b, x0);
     UNROLL
-    for (j = 0; j < NW; ++j) {
-        xd[j] = x0[j] + d[j];
+    for (i = 0; i < NC; ++i) { /* U^T y = r */
+        double acc = r[i];
+        UNROLL
+        for (k = 0; k < i; ++k) {
+            acc -= M[UP(k, i)] * y[k];
+        }
+        y[i] = acc * inv[i];
+    }
+    UNROLL
+    for (i = NC - 1; i >= 0; --i) { /* U x = y */
+        double acc = y[i];
+        UNROLL
+        for (k = i + 1; k < NC; ++k) {
+            acc -= M[UP(i, k)] * x[k];
+        }
+        x[i] = acc * inv[i];
+    }
+    return 1;
+}
+
+/* M += J^T diag(m) J (packed upper): m R^T R from the QR when every m_k is m[0] (equal_m). */
+static void add_actuator_mass(const double J[NW * NC], const double qr[NW * NC + 2 * NC],
+                              const double m[NW], int equal_m, double M[21])
+{
+    const double *rdiag = QR_RDIAG(qr);
+    int i, j, k;
+    if (equal_m) {
+        UNROLL
+        for (j = 0; j < NC; ++j) {
+            UNROLL
+            for (i = 0; i <= j; ++i) { /* (R^T R)_ij = sum_{k <= i} R_ki R_kj */
+                double acc = rdiag[i] * (i == j ? rdiag[j] : qr[i + NW * j]);
+                UNROLL
+                for (k = 0; k < i; ++k) {
+                    acc += qr[k + NW * i] * qr[k + NW * j];
+                }
+                M[UP(i, j)] += m[0] * acc;
+            }
+        }
+        return;
+    }
+    {
+        double mJ[NW * NC];
+        UNROLL
+        for (k = 0; k < NW * NC; ++k) {
+            mJ[k] = m[k % NW] * J[k];
+        }
+        UNROLL
+        for (j = 0; j < NC; ++j) {
+            UNROLL
+            for (i = 0; i <= j; ++i) {
+                M[UP(i, j)] += dot_from(J + NW * i, mJ + NW * j, 0);
+            }
+        }
+    }
+}
+
+int wdpss_pinv_dynamics(const double J[NW * NC], const double qr[NW * NC + 2 * NC],
+                        const double m[NW], int equal_m, double M[21], const double g[NC],
+                        const double f0[NW], double d[NW])
+{
+    double r[NC], Xdd[NC];
+    pair_d acc[NW / 2];
+    int j, k;
+    add_actuator_mass(J, qr, m, equal_m, M);
+    UNROLL
+    for (j = 0; j < NC; ++j) { /* r = g - J^T f0 */
+        r[j] = g[j] - dot_from(J + NW * j, f0, 0);
+    }
+    if (!cholesky_solve(M, r, Xdd)) {
+        return finite_all(M, 21) && finite_all(r, NC) ? WDPSS_SINGULAR : WDPSS_EVAL_ERROR;
+    }
+    UNROLL
+    for (k = 0; k < NW / 2; ++k) { /* d = f0 + diag(m) J Xdd, J Xdd by rows in pairs */
+        acc[k] = pair_set(0.0, 0.0);
+    }
+    UNROLL
+    for (j = 0; j < NC; ++j) {
+        UNROLL
+        for (k = 0; k < NW / 2; ++k) {
+            acc[k] = pair_axpy(acc[k], Xdd[j], pair_load(J + NW * j + 2 * k));
+        }
+    }
+    UNROLL
+    for (k = 0; k < NW / 2; ++k) {
+        pair_d mk = pair_mul(pair_load(m + 2 * k), acc[k]);
+        pair_store(d + 2 * k, pair_add(pair_load(f0 + 2 * k), mk));
+    }
+    return WDPSS_OK;
+}
+
+int wdpss_pinv_solve(const double qr[NW * NC + 2 * NC], const double J[NW * NC],
+                     const double b[NC], const double d[NW], const double t_min[NW],
+                     const double t_max[NW], double x[NW], double x0[NW], double xd[NW],
+                     wdpss_qp_info *info)
+{
+    double nsp[2][NW], s0[NW], lo_x[NW], hi_x[NW], lo[NW], hi[NW], tol[NW], best[2];
+    int i, j, rc, wire;
+
+    if (x == NULL) {
+        min_norm_solution(qr, QR_RDIAG(qr), QR_BETA(qr), b, x0);
+    } else {
+        solution_and_null_space(qr, QR_RDIAG(qr), QR_BETA(qr), b, x0, nsp[0], nsp[1]);
+    }
+    UNROLL
+    for (j = 0; j < NW; j += 2) {
+        pair_store(xd + j, pair_add(pair_load(x0 + j), pair_load(d + j)));
     }
     if (x == NULL) {
-        rc = finite_all(x0, NW) && finite_all(xd, NW) ? WDPSS_OK
-                                                       : pinv_box_failure(J, b, d, WDPSS_EVAL_ERROR);
+        rc = finite_pairs(x0, xd, xd) ? WDPSS_OK : pinv_box_failure(J, b, d, WDPSS_EVAL_ERROR);
         set_info(info, rc, -1);
         return rc;
     }
     /* t_min <= xd + v <= t_max  <=>  x0 + t_min - xd <= x0 + v <= x0 + t_max - xd: the
      * problem of wdpss_box_qp with M = J^T, b = J^T x0, t_ref = x0, W = I, where s0 = 0. */
     UNROLL
-    for (j = 0; j < NW; ++j) {
-        lo_x[j] = x0[j] + (t_min[j] - xd[j]);
-        hi_x[j] = x0[j] + (t_max[j] - xd[j]);
-        lo[j] = lo_x[j] - x0[j];
-        hi[j] = hi_x[j] - x0[j];
-        tol[j] = bound_tol(1.0, lo_x[j], hi_x[j]);
-        s0[j] = 0.0;
+    for (j = 0; j < NW; j += 2) {
+        pair_d x0j = pair_load(x0 + j), xdj = pair_load(xd + j);
+        pair_d lxj = pair_add(x0j, pair_sub(pair_load(t_min + j), xdj));
+        pair_d hxj = pair_add(x0j, pair_sub(pair_load(t_max + j), xdj));
+        pair_store(lo_x + j, lxj);
+        pair_store(hi_x + j, hxj);
+        pair_store(lo + j, pair_sub(lxj, x0j));
+        pair_store(hi + j, pair_sub(hxj, x0j));
+        pair_store(s0 + j, pair_set(0.0, 0.0));
     }
-    null_space(K, beta, nsp[0], nsp[1]);
+    UNROLL
+    for (j = 0; j < NW; ++j) {
+        tol[j] = bound_tol(1.0, lo_x[j], hi_x[j]);
+    }
     rc = polygon_nearest(s0, nsp[0], nsp[1], lo, hi, tol, best, &wire);
     if (rc != WDPSS_OK) {
         rc = pinv_box_failure(J, b, d, rc);
@@ -529,7 +750,7 @@ int wdpss_pinv_box(const double J[NW * NC], const double b[NC], const double d[N
         return rc;
     }
     finish(x0, s0, nsp[0], nsp[1], best, NULL, lo_x, hi_x, x);
-    if (!finite_all(x, NW) || !finite_all(x0, NW) || !finite_all(xd, NW)) {
+    if (!finite_pairs(x, x0, xd)) {
         rc = pinv_box_failure(J, b, d, WDPSS_EVAL_ERROR);
         set_info(info, rc, -1);
         return rc;
@@ -548,4 +769,27 @@ int wdpss_pinv_box(const double J[NW * NC], const double b[NC], const double d[N
     }
     set_info(info, WDPSS_OK, -1);
     return WDPSS_OK;
+}
+
+int wdpss_pinv_box(const double J[NW * NC], const double b[NC], const double d[NW],
+                   const double t_min[NW], const double t_max[NW], double x[NW], double x0[NW],
+                   double xd[NW], wdpss_qp_info *info)
+{
+    double qr[NW * NC + 2 * NC];
+    int j, rc;
+
+    set_info(info, WDPSS_BAD_INPUT, -1);
+    UNROLL
+    for (j = 0; j < NW; ++j) {
+        if (isnan(t_min[j]) || isnan(t_max[j]) || !(t_min[j] < t_max[j])) {
+            set_info(info, WDPSS_BAD_INPUT, j);
+            return WDPSS_BAD_INPUT;
+        }
+    }
+    if (wdpss_pinv_factor(J, qr) != WDPSS_OK) {
+        rc = pinv_box_failure(J, b, d, WDPSS_SINGULAR);
+        set_info(info, rc, -1);
+        return rc;
+    }
+    return wdpss_pinv_solve(qr, J, b, d, t_min, t_max, x, x0, xd, info);
 }
