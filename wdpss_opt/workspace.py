@@ -14,24 +14,49 @@ single-axis range is located by bisection between the grid points and its cause 
 With ``clearance`` (m) a pose must also keep every wire-wire, wire-shape and shape-wall
 clearance (:meth:`Robot.clearances <wdpss_opt.model.Robot.clearances>`) at least that large; a
 range that ends on interference names the pair.
+
+With ``fault_tolerant=True`` the rig must also survive any single wire break
+(:func:`single_breaks`; ``fault_tolerant=[3, 7]``: the loss of wire 3 and, separately, of
+wire 7): a pose *survives the loss of wire i* when the structure matrix without column i has
+rank 6 (the same :data:`RANK_TOL` rule) and tensions of the remaining wires within their limits
+balance the same wrench; the *fault-tolerant workspace* is the set of poses the intact rig
+holds that survive each of those losses. The broken wire is modelled as limits [0, 0] on the
+intact rig (not as a 7-column matrix): one structure-matrix evaluation per pose serves all n
+breaks, the batched exact polygon solver still applies (it needs 8 columns), and the QP over
+the other tensions is unchanged (the broken wire's term of the objective is constant); the
+rank test is done on the matrix without column i explicitly. Poses where the one-dimensional
+null space of the 7-column matrix proves the limits cannot be met (by more than
+:data:`SCREEN_TOL`) are not sent to the solver; every pose reported as surviving has tensions
+certified by :func:`~wdpss_opt.tension.distribute_many`.
+
+``executor`` (any :class:`concurrent.futures.Executor`, e.g. a process pool or Dask's
+``client.get_executor()``) spreads the 2-D maps over workers in chunks of poses; the robot travels
+as its geometry (it pickles so) and the results equal the serial ones exactly (same chunks).
 Angles are degrees in the result (it is read by people), radians inside.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import loads
 from .errors import InputError
+from .model.arrays import real_array
 from .tension import default_solver, distribute_many, make_spec, pose_data
 
 AXES = {"roll": 3, "pitch": 4, "yaw": 5}
 MAPS = (("pitch", "yaw"), ("pitch", "roll"))
 RANK_TOL = 1e-10
 """A has full rank when its smallest singular value exceeds RANK_TOL times its largest."""
+SCREEN_TOL = 1e-6
+"""N: a break is sent to the tension solver unless the limits are missed by more than this."""
+CHUNK = 400
+"""Poses per batched tension solve (and per task given to an executor)."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +83,8 @@ class AxisRange:
     upper: RangeEnd | None
     clearance: np.ndarray | None = None  # (n,) smallest clearance, m (with clearance checks)
     interference: np.ndarray | None = None  # (n,) tensions feasible, clearance too small
+    survives: np.ndarray | None = None  # (n, wires) survives that wire's loss (fault_tolerant)
+    intact: np.ndarray | None = None  # (n,) the intact rig holds it (fault_tolerant)
 
     @property
     def range_deg(self) -> tuple[float, float] | None:
@@ -78,10 +105,17 @@ class Map2D:
     margin: np.ndarray
     cond: np.ndarray
     interference: np.ndarray | None = None  # tensions feasible, clearance too small
+    survives: np.ndarray | None = None  # (n1, n2, wires) survives that wire's loss
+    intact: np.ndarray | None = None  # (n1, n2) the intact rig holds it (fault_tolerant)
 
     @property
     def feasible_fraction(self) -> float:
         return float(np.mean(self.feasible))
+
+    @property
+    def survivable(self) -> np.ndarray | None:
+        """(n1, n2) number of single-wire losses each pose survives (0..n), or None."""
+        return None if self.survives is None else self.survives.sum(axis=-1)
 
 
 @dataclass(frozen=True)
@@ -96,6 +130,13 @@ class WorkspaceResult:
     sweeps: dict[str, AxisRange]
     maps: dict[str, Map2D] = field(default_factory=dict)
     clearance_min: float | None = None  # m, when interference was checked
+    fault_wires: tuple[int, ...] = ()  # 1-based: feasible = intact and surviving each loss
+    wire_names: tuple[str, ...] = ()
+
+    @property
+    def fault_tolerant(self) -> bool:
+        """True when feasibility includes surviving single wire breaks."""
+        return bool(self.fault_wires)
 
     def ranges(self) -> dict[str, tuple[float, float] | None]:
         """Feasible single-axis ranges (deg, open intervals) by axis name."""
@@ -107,9 +148,17 @@ class WorkspaceResult:
         lines = [f"{self.problem}: wind {self.wind_speed:g} m/s, tension limits {lim}"]
         if self.clearance_min is not None:
             lines[0] += f", clearance >= {1e3 * self.clearance_min:g} mm"
+        if len(self.fault_wires) == len(self.t_min):
+            lines[0] += ", surviving any single wire break"
+        elif self.fault_wires:
+            which = ", ".join(self._name(i - 1) for i in self.fault_wires)
+            what = "wire" if len(self.fault_wires) == 1 else "any one of wires"
+            lines[0] += f", surviving the loss of {what} {which}"
         for name, s in self.sweeps.items():
             if s.range_deg is None:
                 lines.append(f"  {name:<5}  no feasible pose at attitude 0")
+                if s.survives is not None:
+                    lines.append("         " + self._at_zero(s))
                 continue
             lo, hi = s.lower, s.upper
             lines.append(
@@ -128,7 +177,33 @@ class WorkspaceResult:
                     else ""
                 )
             )
+            if m.survives is not None:
+                lines.append("         " + self._critical(m))
         return "\n".join(lines)
+
+    def _name(self, i: int) -> str:
+        return self.wire_names[i] if self.wire_names else f"wire {i + 1}"
+
+    def _at_zero(self, s: AxisRange) -> str:
+        """Which breaks the home attitude survives (for a sweep without a fault-tolerant 0)."""
+        i0 = int(np.argmin(np.abs(s.angles_deg)))
+        ok = s.survives[i0]
+        lost = ", ".join(self._name(i) for i in np.nonzero(~ok)[0]) or "none"
+        return f"at attitude 0: survives {int(ok.sum())} of {ok.size} breaks; critical: {lost}"
+
+    def _critical(self, m: Map2D) -> str:
+        """Per wire: share of the intact-feasible map poses whose loss it survives."""
+        held = m.survives[m.intact]
+        if held.shape[0] == 0:
+            return "no intact-feasible pose on the map"
+        share = ", ".join(
+            f"{self._name(i)} {100 * np.mean(held[:, i]):.0f} %" for i in range(held.shape[1])
+        )
+        most = int(m.survivable[m.intact].max())
+        return (
+            f"at most {most} of {held.shape[1]} breaks survived at one pose; a break is "
+            f"survivable at (share of the intact-feasible poses): {share}"
+        )
 
 
 def _cond(A: np.ndarray) -> np.ndarray:
@@ -137,52 +212,197 @@ def _cond(A: np.ndarray) -> np.ndarray:
     return np.where(full, s[:, 0] / np.where(full, s[:, -1], 1.0), np.inf)
 
 
+def _break_limits(t_min: np.ndarray, t_max: np.ndarray, i: int):
+    """Tension limits with wire ``i`` broken: its limits [0, 0], the others unchanged."""
+    lo, hi = t_min.copy(), t_max.copy()
+    lo[i] = hi[i] = 0.0
+    return lo, hi
+
+
+def _break_candidates(A7: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Rank-6 flag (N,) of the remaining wires' matrices A7 (N, 6, m) and whether tensions
+    within [lo, hi] (widened by :data:`SCREEN_TOL`) may meet ``A7 t = b`` (N,). For m = 7 at
+    rank 6 the solutions are ``t_p + lambda v`` (``v`` the unit null vector): an interval of
+    lambda per wire, empty when the limits cannot be met; for m > 7 every rank-6 pose is a
+    candidate (the solver decides)."""
+    U, S, Vt = np.linalg.svd(A7)  # S (N, 6), Vt (N, m, m)
+    rank6 = S[:, -1] > RANK_TOL * S[:, 0]
+    if A7.shape[2] != 7:
+        return rank6, rank6
+    Sinv = np.where(rank6[:, None], 1.0 / np.where(S > 0, S, 1.0), 0.0)
+    coef = np.einsum("kji,kj->ki", U, b) * Sinv
+    tp = np.einsum("kij,ki->kj", Vt[:, :6, :], coef)  # (N, m) least-norm solution
+    v = Vt[:, -1, :]  # (N, m)
+    lo, hi = lo - SCREEN_TOL, hi + SCREEN_TOL
+    flat = np.abs(v) < 1e-12
+    vs = np.where(flat, 1.0, v)
+    a, c = (lo - tp) / vs, (hi - tp) / vs
+    lam_lo = np.where(flat, -np.inf, np.minimum(a, c)).max(axis=1)
+    lam_hi = np.where(flat, np.inf, np.maximum(a, c)).min(axis=1)
+    fixed_ok = np.all(~flat | ((tp >= lo) & (tp <= hi)), axis=1)
+    return rank6, rank6 & fixed_ok & (lam_lo <= lam_hi)
+
+
+def single_breaks(robot, P, wind_speed: float = 0.0, aero=None, *, t_min=None, t_max=None):
+    """Which single wire losses each pose survives: (N, n) bool, entry (k, i) True when pose
+    ``P[k]`` (N, 6) survives the loss of wire i (0-based; the module docstring gives the rule).
+
+    The wrench is gravity plus the aerodynamic wrench at ``wind_speed`` (m/s, ``aero`` as in
+    :func:`analyse`); ``t_min``, ``t_max`` (N, scalar or per wire) default to the geometry's.
+    """
+    spec = make_spec(robot, t_min=t_min, t_max=t_max)
+    P = real_array("P", P)
+    if P.ndim == 1:
+        P = P[None]
+    A, wg = pose_data(robot, P)  # checks the poses: (N, 6), finite
+    w = loads.aero_wrench(P, _number("wind_speed", wind_speed, 0.0, loads.MAX_WIND), aero)
+    return _breaks(robot, P, A, -(wg + w), w, spec.t_min, spec.t_max)
+
+
+def _breaks(robot, P, A, b, w, t_min, t_max) -> np.ndarray:
+    """:func:`single_breaks` from the pose data: A (N, 6, n), b = -(w_grav + w) (N, 6) the
+    wrench the wires must make, w (N, 6) the external wrench."""
+    N, _, n = A.shape
+    out = np.zeros((N, n), dtype=bool)
+    solver = default_solver(robot)
+    for i in range(n):
+        keep = np.arange(n) != i
+        lo, hi = _break_limits(t_min, t_max, i)
+        _, cand = _break_candidates(A[:, :, keep], b, lo[keep], hi[keep])
+        if cand.any():
+            r = distribute_many(
+                robot, P[cand], w[cand], solver=solver, t_min=lo, t_max=hi, A=A[cand]
+            )
+            out[cand, i] = r.ok
+    return out
+
+
+def _break_reason(robot, X_in, X_out, i: int, w_in, t_min, t_max) -> str:
+    """Why wire ``i``'s loss is survivable at X_in but not at X_out (both very close)."""
+    name = robot.geometry.wire_names[i]
+    keep = np.arange(robot.n_wires) != i
+    A_out, _ = pose_data(robot, X_out)
+    s = np.linalg.svd(A_out[:, keep], compute_uv=False)
+    if s[-1] <= RANK_TOL * s[0]:
+        rank = int(np.linalg.matrix_rank(A_out[:, keep], tol=RANK_TOL * s[0]))
+        return f"without wire {name}: A loses rank (rank {rank})"
+    lo, hi = _break_limits(t_min, t_max, i)
+    t = distribute_many(
+        robot, X_in[None], w_in[None], solver=default_solver(robot), t_min=lo, t_max=hi
+    ).tensions[0]
+    names = robot.geometry.wire_names
+    at = [(f"wire {names[j]} at t_max", hi[j] - t[j]) for j in np.nonzero(keep)[0]]
+    at += [(f"wire {names[j]} at t_min", t[j] - lo[j]) for j in np.nonzero(keep)[0]]
+    parts = [what for what, gap in at if gap <= 1e-6]
+    if not parts:  # X_in further inside than the bisection's last step: the nearest limit
+        what, gap = min(at, key=lambda e: e[1])
+        parts = [f"{what.replace(' at ', ' nearest ')} ({gap:.3g} N from it)"]
+    return f"without wire {name}: " + ", ".join(parts)
+
+
 class _Evaluator:
     """Feasibility of batches of poses for one rig, limits and wind (tension solves batched)."""
 
-    def __init__(self, robot, wind_speed, aero, t_min, t_max, progress, clearance=None):
+    def __init__(
+        self,
+        robot,
+        wind_speed,
+        aero,
+        t_min,
+        t_max,
+        progress,
+        clearance=None,
+        breaks=(),
+        executor: Executor | None = None,
+    ):
         self.robot = robot
         self.clearance = clearance
         self.V = float(wind_speed)
         self.aero = aero
         self.t_min, self.t_max = t_min, t_max
         self.progress = progress
+        self.breaks = np.asarray(breaks, dtype=int)  # 0-based wires whose loss must be held
+        self.fault_tolerant = self.breaks.size > 0
+        self.executor = executor
         self.solver = default_solver(robot)
 
-    def __call__(self, P: np.ndarray, desc: str = "", chunk: int = 400):
+    def options(self) -> tuple:
+        """What a worker needs to rebuild this evaluator (all of it pickles)."""
+        return (
+            self.robot,
+            self.V,
+            self.aero,
+            self.t_min,
+            self.t_max,
+            self.clearance,
+            tuple(self.breaks),
+        )
+
+    def chunk(self, Pc: np.ndarray) -> dict:
+        """Every per-pose result for the poses Pc (N, 6), one batched solve."""
+        out = {}
+        A, wg = pose_data(self.robot, Pc)
+        w = loads.aero_wrench(Pc, self.V, self.aero)
+        b = distribute_many(
+            self.robot, Pc, w, solver=self.solver, t_min=self.t_min, t_max=self.t_max, A=A
+        )
+        cond = _cond(A)
+        ok = b.ok & np.isfinite(cond)
+        if self.clearance is not None:
+            c = self.robot.clearances(Pc, minimum_only=True).minimum
+            clear = c >= self.clearance
+            out["clearance"] = c
+            out["interference"] = ok & ~clear
+            ok = ok & clear
+        if self.fault_tolerant:
+            surv = _breaks(self.robot, Pc, A, -(wg + w), w, self.t_min, self.t_max)
+            out["survives"], out["intact"] = surv, ok
+            ok = ok & surv[:, self.breaks].all(axis=1)
+        out.update(feasible=ok, status=b.status, margin=b.margin, cond=cond, tensions=b.tensions)
+        return out
+
+    def __call__(self, P: np.ndarray, desc: str = "", chunk: int | None = None, parallel=False):
         N = P.shape[0]
-        keys = ("feasible", "status", "margin", "cond", "tensions", "clearance", "interference")
+        chunk = CHUNK if chunk is None else chunk
+        keys = (
+            "feasible",
+            "status",
+            "margin",
+            "cond",
+            "tensions",
+            "clearance",
+            "interference",
+            "survives",
+            "intact",
+        )
         out = {k: [] for k in keys}
         bar = None
         if self.progress:
             from tqdm import tqdm
 
             bar = tqdm(total=N, desc=desc, unit="pose", leave=False)
-        for s in range(0, N, chunk):
-            Pc = P[s : s + chunk]
-            A, _ = pose_data(self.robot, Pc)
-            w = loads.aero_wrench(Pc, self.V, self.aero)
-            b = distribute_many(
-                self.robot, Pc, w, solver=self.solver, t_min=self.t_min, t_max=self.t_max, A=A
-            )
-            cond = _cond(A)
-            ok = b.ok & np.isfinite(cond)
-            if self.clearance is not None:
-                c = self.robot.clearances(Pc, minimum_only=True).minimum
-                clear = c >= self.clearance
-                out["clearance"].append(c)
-                out["interference"].append(ok & ~clear)
-                ok = ok & clear
-            out["feasible"].append(ok)
-            out["status"].append(b.status)
-            out["margin"].append(b.margin)
-            out["cond"].append(cond)
-            out["tensions"].append(b.tensions)
+        starts = range(0, N, chunk)
+        if not parallel or self.executor is None or N <= chunk:
+            parts = (self.chunk(P[s : s + chunk]) for s in starts)
+        else:
+            opts = self.options()
+            futs = [self.executor.submit(_chunk_task, opts, P[s : s + chunk]) for s in starts]
+            parts = (f.result() for f in futs)
+        for r in parts:
+            for k, v in r.items():
+                out[k].append(v)
             if bar is not None:
-                bar.update(len(Pc))
+                bar.update(len(r["feasible"]))
         if bar is not None:
             bar.close()
         return {k: np.concatenate(v) if v else None for k, v in out.items()}
+
+
+def _chunk_task(options: tuple, Pc: np.ndarray) -> dict:
+    """One executor task: rebuild the evaluator from ``options`` (the robot arrives as its
+    geometry) and evaluate the poses ``Pc``; arguments and result are arrays and numbers."""
+    robot, V, aero, t_min, t_max, clearance, breaks = options
+    return _Evaluator(robot, V, aero, t_min, t_max, False, clearance, breaks).chunk(Pc)
 
 
 def _pose(home, axis_values: dict[str, float]) -> np.ndarray:
@@ -196,6 +416,8 @@ def _end_reason(ev: _Evaluator, spec, X_in: np.ndarray, X_out: np.ndarray, angle
     """Why the range stops between a feasible X_in and a non-feasible X_out (both very close)."""
     r_out = ev(X_out[None])
     r_in = ev(X_in[None])
+    if ev.fault_tolerant and r_out["intact"][0]:  # the intact rig holds it: a break does not
+        return _ft_end_reason(ev, r_in, r_out, X_in, X_out)
     if r_out["interference"] is not None and r_out["interference"][0]:
         c = ev.robot.clearances(X_out)
         return (
@@ -217,6 +439,16 @@ def _end_reason(ev: _Evaluator, spec, X_in: np.ndarray, X_out: np.ndarray, angle
         f"{what}; beyond it infeasible (margin {r_out['margin'][0]:.3g} N), "
         f"cond(A) {r_in['cond'][0]:.3g} at the end"
     )
+
+
+def _ft_end_reason(ev: _Evaluator, r_in, r_out, X_in, X_out) -> str:
+    """Why a fault-tolerant range stops although the intact rig still holds X_out."""
+    lost = [i for i in ev.breaks if r_in["survives"][0, i] and not r_out["survives"][0, i]]
+    if not lost:  # the grid end (+/-90 deg): name what is not survivable there
+        lost = [i for i in ev.breaks if not r_out["survives"][0, i]]
+    w_in = loads.aero_wrench(X_in, ev.V, ev.aero)
+    parts = [_break_reason(ev.robot, X_in, X_out, i, w_in, ev.t_min, ev.t_max) for i in lost]
+    return "; ".join(parts) + " beyond it (intact rig still feasible)"
 
 
 def _bisect(ev: _Evaluator, home, axis: str, a: float, b: float, tol_deg: float):
@@ -259,6 +491,8 @@ def _sweep(ev: _Evaluator, spec, home, axis: str, n: int, tol_deg: float) -> Axi
         ends[1],
         r["clearance"],
         r["interference"],
+        r["survives"],
+        r["intact"],
     )
 
 
@@ -268,16 +502,22 @@ def _map(ev: _Evaluator, home, axes: tuple[str, str], n: int) -> Map2D:
     P = np.tile(home, (G1.size, 1))
     P[:, AXES[axes[0]]] = G1.ravel()
     P[:, AXES[axes[1]]] = G2.ravel()
-    r = ev(P, desc=f"{axes[0]} x {axes[1]} map")
+    r = ev(P, desc=f"{axes[0]} x {axes[1]} map", parallel=True)
     shape = G1.shape
+
+    def grid(key, extra=()):
+        return None if r[key] is None else r[key].reshape(shape + extra)
+
     return Map2D(
         axes,
         np.rad2deg(ang),
         np.rad2deg(ang),
-        r["feasible"].reshape(shape),
-        r["margin"].reshape(shape),
-        r["cond"].reshape(shape),
-        None if r["interference"] is None else r["interference"].reshape(shape),
+        grid("feasible"),
+        grid("margin"),
+        grid("cond"),
+        grid("interference"),
+        grid("survives", (ev.robot.n_wires,)),
+        grid("intact"),
     )
 
 
@@ -307,6 +547,23 @@ def _number(name: str, value, lo: float, hi: float) -> float:
     return v
 
 
+def _fault_wires(value, n: int) -> tuple[int, ...]:
+    """``fault_tolerant`` as the 1-based wires whose loss must be survived (() when off)."""
+    if isinstance(value, (bool, np.bool_)):
+        return tuple(range(1, n + 1)) if value else ()
+    try:
+        wires = list(value)
+    except TypeError:
+        raise InputError(
+            f"fault_tolerant: expected True, False or a list of wire numbers, got {value!r}"
+        ) from None
+    if not wires:
+        raise InputError("fault_tolerant: an empty list of wires (use False for none)")
+    for w in wires:
+        _count("fault_tolerant wire", w, 1, n)
+    return tuple(sorted({int(w) for w in wires}))
+
+
 def analyse(
     robot,
     wind_speed: float = 0.0,
@@ -317,9 +574,12 @@ def analyse(
     sweep_points: int = 181,
     map_points: int = 61,
     maps: bool = True,
+    sweeps: bool = True,
     tol_deg: float = 1e-4,
     progress: bool | None = None,
     clearance: float | None = None,
+    fault_tolerant: bool | Sequence[int] = False,
+    executor: Executor | None = None,
 ) -> WorkspaceResult:
     """Wrench-feasible orientation workspace of ``robot`` at its home position.
 
@@ -329,11 +589,18 @@ def analyse(
         t_min, t_max: tension limits (N, scalar or per wire); default: the geometry's.
         sweep_points: angles per single-axis sweep over [-90, 90] deg (181 = 1 deg step).
         map_points: angles per axis of the 2-D maps (61 = 3 deg step).
+        maps, sweeps: compute the 2-D maps, the single-axis sweeps (False: an empty dict).
         tol_deg: precision of the range ends (bisection).
         progress: tqdm bar (default: when stderr is a terminal).
         clearance: m; also require every clearance (wire-wire, wire-shape, shape-wall) to be at
             least this (None: tensions only). ``robot.geometry.interference.clearance_min`` is
             the rig's own value.
+        fault_tolerant: True: a pose must also survive the loss of any single wire (see the
+            module docstring); a list of wire numbers (1-based, as in the geometry's names):
+            the loss of each of those. The sweeps and maps then carry ``survives`` (which of
+            all n losses each pose survives) and ``intact`` (the intact rig's feasibility).
+        executor: a :class:`concurrent.futures.Executor` for the 2-D maps (chunks of
+            :data:`CHUNK` poses per task; the same results as without one).
     """
     sweep_points = _count("sweep_points", sweep_points, 3, MAX_POINTS)
     map_points = _count("map_points", map_points, 2, 2001)
@@ -344,12 +611,36 @@ def analyse(
     if progress is None:
         progress = sys.stderr.isatty()
     spec = make_spec(robot, t_min=t_min, t_max=t_max)
-    ev = _Evaluator(robot, wind_speed, aero, spec.t_min, spec.t_max, progress, clearance)
+    fault_wires = _fault_wires(fault_tolerant, robot.n_wires)
+    if executor is not None and not isinstance(executor, Executor):
+        raise InputError(
+            f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}"
+        )
+    ev = _Evaluator(
+        robot,
+        wind_speed,
+        aero,
+        spec.t_min,
+        spec.t_max,
+        progress,
+        clearance,
+        tuple(i - 1 for i in fault_wires),
+        executor,
+    )
     home = robot.home
-    sweeps = {a: _sweep(ev, spec, home, a, int(sweep_points), tol_deg) for a in AXES}
+    sw = {a: _sweep(ev, spec, home, a, sweep_points, tol_deg) for a in AXES} if sweeps else {}
     mp = {f"{a} x {b}": _map(ev, home, (a, b), int(map_points)) for a, b in MAPS} if maps else {}
     return WorkspaceResult(
-        robot.geometry.name, float(wind_speed), spec.t_min, spec.t_max, home, sweeps, mp, clearance
+        robot.geometry.name,
+        float(wind_speed),
+        spec.t_min,
+        spec.t_max,
+        home,
+        sw,
+        mp,
+        clearance,
+        fault_wires,
+        tuple(robot.geometry.wire_names),
     )
 
 
@@ -358,9 +649,14 @@ def _title(result: WorkspaceResult) -> str:
     clear = (
         "" if result.clearance_min is None else f", clearance >= {1e3 * result.clearance_min:g} mm"
     )
+    ft = ""
+    if result.fault_tolerant:
+        n = len(result.t_min)
+        which = "any" if len(result.fault_wires) == n else ", ".join(map(str, result.fault_wires))
+        ft = f", surviving the loss of {which} single wire"
     return (
         f"{result.problem}: wind {result.wind_speed:g} m/s, tension limits "
-        f"[{result.t_min.min():g}, {result.t_max.max():g}] N{clear}"
+        f"[{result.t_min.min():g}, {result.t_max.max():g}] N{clear}{ft}"
     )
 
 
@@ -469,6 +765,9 @@ def plot_maps(result: WorkspaceResult, path) -> None:
 def plot(result: WorkspaceResult, path) -> None:
     """Sweeps (top row) and maps (bottom row) in one figure file."""
 
+    if not result.sweeps:
+        return plot_maps(result, path)
+
     def build(fig):
         if not result.maps:
             _draw_sweeps(fig.subplots(1, 3, sharey=True), result)
@@ -479,3 +778,72 @@ def plot(result: WorkspaceResult, path) -> None:
         fig.suptitle(_title(result))
 
     _figure(path, build, (15, 10.5) if result.maps else (15, 4.6))
+
+
+def _draw_survivable(fig, axs, result: WorkspaceResult) -> None:
+    """Maps coloured by the number of survivable single breaks (grey: the intact rig cannot
+    hold the pose), the fault-tolerant region outlined, and a bar per wire."""
+    from matplotlib.colors import BoundaryNorm
+
+    n = len(result.t_min)
+    cmap = _count_cmap(n)
+    norm = BoundaryNorm(np.arange(-0.5, n + 1.5), cmap.N)
+    ms = list(result.maps.values())
+    for ax, m in zip(axs[:-1], ms, strict=True):
+        ax.set_facecolor("0.75")
+        count = np.ma.masked_where(~m.intact, m.survivable)
+        pc = ax.pcolormesh(
+            m.angles2_deg, m.angles1_deg, count, shading="nearest", cmap=cmap, norm=norm
+        )
+        if m.feasible.any() and not m.feasible.all():
+            ax.contour(m.angles2_deg, m.angles1_deg, m.feasible.astype(float), [0.5], colors="k")
+        ax.set_xlabel(f"{m.axes[1]} (deg)")
+        ax.set_ylabel(f"{m.axes[0]} (deg)")
+        ax.set_title(
+            f"{m.axes[0]} x {m.axes[1]}: fault tolerant {100 * m.feasible_fraction:.1f} %",
+            fontsize=10,
+        )
+        fig.colorbar(pc, ax=ax, ticks=range(n + 1), label="single breaks survived")
+    ax = axs[-1]
+    x = np.arange(n)
+    width = 0.8 / max(len(ms), 1)
+    for k, m in enumerate(ms):
+        held = m.survives[m.intact]
+        share = 100 * held.mean(axis=0) if held.size else np.zeros(n)
+        ax.bar(x + (k - 0.5 * (len(ms) - 1)) * width, share, width, label=" x ".join(m.axes))
+    ax.set_xticks(x, [str(i + 1) for i in x])
+    ax.set_xlabel("wire lost")
+    ax.set_ylabel("intact-feasible map poses that survive it (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    ax.set_title(f"wind {result.wind_speed:g} m/s", fontsize=10)
+
+
+def _count_cmap(n: int):
+    from matplotlib import colormaps
+    from matplotlib.colors import ListedColormap
+
+    base = colormaps["viridis"].resampled(n + 1)
+    colours = base(np.arange(n + 1))
+    colours[0] = (0.85, 0.15, 0.1, 1.0)  # 0 breaks survived: red
+    return ListedColormap(colours)
+
+
+def plot_fault_tolerant(results, path) -> None:
+    """One row per result (computed with ``fault_tolerant`` and maps): the maps coloured by the
+    number of single wire breaks each pose survives, and per wire the share of the
+    intact-feasible poses that survive its loss."""
+    results = [results] if isinstance(results, WorkspaceResult) else list(results)
+    for r in results:
+        if not r.fault_tolerant or not r.maps:
+            raise InputError("plot_fault_tolerant: needs results of analyse(fault_tolerant=...)")
+
+    def build(fig):
+        rows = fig.subfigures(len(results), 1, squeeze=False)[:, 0]
+        for row, res in zip(rows, results, strict=True):
+            axs = row.subplots(1, len(res.maps) + 1)
+            _draw_survivable(row, axs, res)
+            row.suptitle(_title(res), fontsize=10)
+
+    _figure(path, build, (6 * (len(results[0].maps) + 1), 4.8 * len(results)))

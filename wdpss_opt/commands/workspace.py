@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -13,6 +14,8 @@ from .common import writable_output, write_failed
 
 #: Most points per axis of the 2-D maps (MAX_GRID^2 tension problems per map).
 MAX_GRID = 1001
+#: Most worker processes for ``--workers``.
+MAX_WORKERS = 256
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,6 +51,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="also require every wire-wire, wire-model and model-wall clearance >= M metres "
         "(alone: the geometry's [interference] clearance_min)",
     )
+    p.add_argument(
+        "--fault-tolerant",
+        nargs="?",
+        const="all",
+        default=None,
+        metavar="WIRES",
+        help="require every pose to survive the loss of any single wire (alone), or of each of "
+        "WIRES (comma-separated 1-based numbers, e.g. 3,7); --plot then colours the maps by "
+        "the number of survivable breaks",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="compute the maps in N worker processes (default 1: in this process)",
+    )
     p.add_argument("--no-maps", action="store_true", help="single-axis sweeps only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -56,6 +76,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _clearance(value: str) -> float | str:
     """``--clearance`` value: metres, or "rig" (the option alone) for the geometry's own."""
     return value if value == "rig" else float(value)
+
+
+def _fault_wires(value: str | None, n: int) -> bool | list[int]:
+    """``--fault-tolerant`` as analyse()'s ``fault_tolerant``: False, True or wire numbers."""
+    if value is None:
+        return False
+    if value == "all":
+        return True
+    try:
+        wires = [int(w) for w in value.split(",") if w.strip()]
+    except ValueError:
+        raise InputError(
+            f"--fault-tolerant: expected comma-separated wire numbers, got {value!r}"
+        ) from None
+    bad = [w for w in wires if not 1 <= w <= n]
+    if not wires or bad:
+        raise InputError(f"--fault-tolerant: wire numbers must be within 1 .. {n}, got {value!r}")
+    return wires
 
 
 def _problem_path(name: str) -> Path:
@@ -81,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{name}: must be a finite tension >= 0 N, got {v}")
     if args.t_min is not None and args.t_max is not None and not args.t_min < args.t_max:
         raise InputError(f"--t-min {args.t_min} must be below --t-max {args.t_max}")
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise InputError(f"--workers: need 1 .. {MAX_WORKERS}, got {args.workers}")
     if args.plot:  # before the analysis: a bad path must not cost it
         writable_output("--plot", args.plot, plot=True)
     robot = Robot.from_file(_problem_path(args.problem))
@@ -89,24 +129,34 @@ def run(args: argparse.Namespace) -> int:
         clearance = robot.geometry.interference.clearance_min
     if clearance is not None and not (math.isfinite(clearance) and 0 <= clearance <= 1):
         raise InputError(f"--clearance: must be within 0 .. 1 m, got {clearance}")
+    fault = _fault_wires(args.fault_tolerant, robot.n_wires)
     progress = (not args.quiet) and sys.stderr.isatty()
     speeds = [0.0] + ([args.wind] if args.wind > 0 else [])
     results = []
-    for V in speeds:
-        res = ws.analyse(
-            robot,
-            V,
-            t_min=args.t_min,
-            t_max=args.t_max,
-            sweep_points=max(181, args.grid),
-            map_points=args.grid,
-            maps=not args.no_maps,
-            progress=progress,
-            clearance=clearance,
-        )
-        results.append(res)
-        print(res.summary())
-    if args.plot:
+    with _executor(args.workers) as executor:
+        for V in speeds:
+            res = ws.analyse(
+                robot,
+                V,
+                t_min=args.t_min,
+                t_max=args.t_max,
+                sweep_points=max(181, args.grid),
+                map_points=args.grid,
+                maps=not args.no_maps,
+                progress=progress,
+                clearance=clearance,
+                fault_tolerant=fault,
+                executor=executor,
+            )
+            results.append(res)
+            print(res.summary())
+    if args.plot and fault and not args.no_maps:  # one figure, a row per wind speed
+        try:
+            ws.plot_fault_tolerant(results, args.plot)
+        except OSError as exc:
+            raise write_failed("--plot", args.plot, exc) from None
+        print(f"wrote {args.plot}")
+    elif args.plot:
         out = Path(args.plot)
         for res in results:
             path = (
@@ -120,3 +170,15 @@ def run(args: argparse.Namespace) -> int:
                 raise write_failed("--plot", path, exc) from None
             print(f"wrote {path}")
     return 0
+
+
+@contextlib.contextmanager
+def _executor(workers: int):
+    """A process pool of ``workers`` processes (None for 1: serial), shut down afterwards."""
+    if workers == 1:
+        yield None
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers) as ex:
+        yield ex
