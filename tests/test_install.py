@@ -263,6 +263,14 @@ def _check_workspace_clearance(out: str, work: Path) -> None:
     assert "interference: wire 1 (1 bottom-nose) - shape 'nose tip'" in out
 
 
+def _check_workspace_fault_tolerant(out: str, work: Path) -> None:
+    """README: no attitude of the paper rig survives every single wire break, wind off or on."""
+    assert out.count("surviving any single wire break") == 2, out  # wind 0 and 28.8 m/s
+    for axis in ("roll", "pitch", "yaw"):
+        assert len(re.findall(rf"{axis}\s+no feasible pose at attitude 0", out)) == 2, out
+    assert out.count("survives 0 of 8 breaks") == 6, out
+
+
 def _check_modes(out: str, work: Path) -> None:
     """README: the rig's lowest mode 32.4 Hz at home, the sting's 15.1 Hz."""
     rig, sting = re.search(r"lowest frequency \(Hz\)\s+([\d.]+)\s+([\d.]+)", out).groups()
@@ -287,6 +295,9 @@ CHECKS = {
     "wdpss-opt plan problems/sweep_paper.toml": _check_plan_sweep,
     "wdpss-opt plan problems/sweep_paper_dwell.toml --out dwell.npz": _check_plan_dwell,
     "wdpss-opt workspace problems/wdpss8_paper.toml --wind 28.8 --plot ws.png": _check_workspace,
+    "wdpss-opt workspace problems/wdpss8_paper.toml --wind 28.8 --fault-tolerant --no-maps": (
+        _check_workspace_fault_tolerant
+    ),
     "wdpss-opt track problems/track_paper.toml --controller all": _check_table1,
     "wdpss-opt track problems/track_paper_robust.toml --controller mpc --plot mpc.png "
     "--out mpc.npz": _check_track_robust,
