@@ -362,7 +362,7 @@ def test_rejected_solver_options_are_solver_errors(paper):
     ):
         sc = dataclasses.replace(paper, solver=SolverOptions(options=options))
         with pytest.raises(SolverError) as info:
-            Planner(sc, intervals=10).solve()
+            Planner(sc, intervals=12).solve()  # 12: the longest steps the planner takes, 1 s
         assert words in str(info.value)
 
 

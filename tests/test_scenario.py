@@ -160,7 +160,7 @@ ISSUE11_CASES = [
     # ranges the planner can compute
     ("degree 10", dict(_base(rate=0.1), collocation={"degree": 10}), "collocation.degree", "<= 9"),
     ("rate 1e-300", _base(rate=1e-300), "sweep.rate", "beyond the longest plan (100000 s)"),
-    ("rate 1e300, no ramp", _base(rate=1e300, ramp=0.0), "sweep.rate", "below the shortest step"),
+    ("rate 1e300, no ramp", _base(rate=1e300, ramp=0.0), "sweep.ramp", "infinite acceleration"),
     (
         "frequency 1e300",
         {

@@ -70,6 +70,38 @@ class SolverError(WdpssError):
     """A numerical solver failed for a reason other than proven infeasibility."""
 
 
+class SolveTimeout(SolverError):
+    """A plan ran out of its time limit (``[solver] max_time_s`` / ``--max-time``).
+
+    Attributes: ``limit`` and ``elapsed`` (s), ``iterations`` done, the last ``inf_pr`` and
+    ``inf_du`` (NaN when no iteration ran), ``stage`` ("build" or the solver's name).
+    """
+
+    def __init__(
+        self,
+        source: str,
+        limit: float,
+        elapsed: float,
+        stage: str,
+        iterations: int = 0,
+        inf_pr: float = float("nan"),
+        inf_du: float = float("nan"),
+    ) -> None:
+        self.limit, self.elapsed, self.stage = limit, elapsed, stage
+        self.iterations, self.inf_pr, self.inf_du = iterations, inf_pr, inf_du
+        where = (
+            "before the solve started (building the NLP and checking the request)"
+            if stage == "build"
+            else f"in {stage}: {iterations} iterations, last primal infeasibility "
+            f"{inf_pr:.3g}, dual infeasibility {inf_du:.3g}"
+        )
+        super().__init__(
+            f"time limit: the plan took {elapsed:.1f} s, beyond its limit of {limit:g} s "
+            f"(solver.max_time_s of {source}, or --max-time), {where}; raise [solver] "
+            "max_time_s in the scenario or pass --max-time S to wdpss-opt plan"
+        )
+
+
 class SharedStateError(WdpssError):
     """An object that belongs to one thread (evaluation buffers, a solver's workspace) was used
     from another thread; create one per thread."""

@@ -98,12 +98,43 @@ _LIMITS = {
     "clearance_min",
     "min_frequency_hz",
 }
-_SOLVER = {"name", "max_iter", "tol", "verbose", "options"}
+_SOLVER = {"name", "max_iter", "tol", "verbose", "options", "max_time_s"}
 
 #: Highest collocation degree (CasADi's collocation points go up to 9).
 DEGREE_MAX = 9
 #: Shortest step of a fixed-duration phase (s): the planner's bound on free steps too.
 STEP_MIN = 1e-3
+#: Longest fixed step (s) of a phase that moves (holds are still: any step holds them): the
+#: actuator forces are constant on a step, and on longer steps IPOPT does not converge. Measured
+#: on the paper sweep at 0.01 rad/s (160 s, ramp 2.5 s): 1 s steps plan in 18 iterations (26 s);
+#: 2 s and 5 s steps did not converge in 150 s (docs/planning.md, "Requests that cannot work").
+STEP_MAX = 1.0
+#: Fewest collocation intervals each acceleration ramp of a continuous sweep spans: half a step
+#: (with degree 3 the check points are at most 0.49 of a step apart, so every ramp holds one);
+#: shorter ramps are the jump from rest that ``ramp = 0`` asks for, which no rig can follow.
+RAMP_INTERVALS_MIN = 0.5
+#: Most collocation intervals of one phase (the NLP grows linearly: 10 000 intervals are about
+#: 800 000 variables and minutes of building).
+INTERVALS_MAX = 10_000
+#: Default time limit of one plan (s, ``[solver] max_time_s``), build and solve: see
+#: docs/planning.md, "Time limits, progress and requests that cannot work".
+MAX_TIME_DEFAULT = 180.0
+#: Largest ``max_time_s`` (s, 11.6 days): a larger value is a typo, not a time limit.
+MAX_TIME_MAX = 1e6
+#: Largest objective weight: far above any useful one (defaults 1 and 1e-4), and far below where
+#: the objective's Hessian overflows (effort = 1e300 hung IPOPT inside its first iteration,
+#: where neither its time limit nor the iteration callback can stop it).
+WEIGHT_MAX = 1e6
+#: Largest force (N) in ``[limits]`` and ``objective.t_ref``: ten tonnes, beyond any wire of a
+#: wind-tunnel support; larger values overflow the squared-tension objective the same way.
+FORCE_MAX = 1e5
+#: Loosest ``solver.tol``: the planner accepts a solution only within 1e-5 of every constraint.
+TOL_MAX = 1e-2
+#: Most solver iterations (``solver.max_iter``): IPOPT reads the limit as a C int.
+ITER_MAX = 1_000_000
+#: Narrowest and widest tolerance band (deg) about a reference: IPOPT meets bounds to about 1e-8
+#: (rad), and the whole circle.
+BAND_MIN_DEG, BAND_MAX_DEG = 1e-6, 180.0
 #: Longest sweep (s), about 28 hours: longer is no wind-tunnel run, and its rates vanish below the
 #: solver's tolerances.
 DURATION_MAX = 1e5
@@ -304,13 +335,15 @@ class Limits:
 
 @dataclasses.dataclass(frozen=True)
 class SolverOptions:
-    """NLP solver: ``name`` ipopt | fatrop, iteration limit, tolerance, extra plugin options."""
+    """NLP solver: ``name`` ipopt | fatrop, iteration limit, tolerance, extra plugin options,
+    ``max_time`` (s): the time limit of one whole plan (build + solve)."""
 
     name: str = "ipopt"
     max_iter: int = 1000
     tol: float = 1e-8
     verbose: bool = False
     options: dict = dataclasses.field(default_factory=dict)
+    max_time: float = MAX_TIME_DEFAULT
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -385,7 +418,7 @@ def scenario_from_dict(
         _existing_file(source, "aero_data", aero_path)
     sweep = _sweep(source, data["sweep"])
     collocation = _collocation(source, data.get("collocation", {}))
-    _check_grid(source, sweep, collocation)
+    check_grid(source, sweep, collocation, coarse=False)  # the planner checks the rest
     name = data.get("name", Path(source).stem)
     return Scenario(
         name=Fields(source, ScenarioError).string("name", name),
@@ -411,8 +444,16 @@ def _existing_file(src, field: str, path: Path) -> None:
         raise ScenarioError(src, field, f"file {path} does not exist")
 
 
-def _check_grid(src, sw: Sweep, col: Collocation) -> None:
-    """Fixed durations the planner can compute: steps of at least STEP_MIN, at most DURATION_MAX."""
+def check_grid(
+    src, sw: Sweep, col: Collocation, override: bool = False, coarse: bool = True
+) -> None:
+    """Fixed durations the planner can compute: steps of at least STEP_MIN s, at most
+    DURATION_MAX s in all and, with ``coarse`` (the planner's check, which knows the grid it
+    will use), steps of at most STEP_MAX s with each ramp of a continuous sweep on at least
+    RAMP_INTERVALS_MIN intervals. ``override``: ``col.intervals`` came from the caller
+    (``--intervals``), not the file. Raises :class:`ScenarioError` naming the field and, where
+    more intervals would do, how many.
+    """
     if sw.kind == "continuous":
         fixed = [("sweep.rate", sw.duration, col.intervals, "collocation.intervals")]
     elif sw.kind == "oscillation":
@@ -430,12 +471,17 @@ def _check_grid(src, sw: Sweep, col: Collocation) -> None:
             )
             for i, h in enumerate(sw.hold)
         ]
+
+    def label(grid: str) -> str:
+        return f"intervals (overriding {grid})" if override else grid
+
     for field, T, K, grid in fixed:
         if T is not None and T / K < STEP_MIN:
             raise ScenarioError(
                 src,
                 field,
-                f"makes a phase of {T:.3g} s: steps of {T / K:.3g} s on {grid} = {K}, below the "
+                f"makes a phase of {T:.3g} s: steps of {T / K:.3g} s on {label(grid)} = {K}, "
+                "below the "
                 f"shortest step the planner takes ({STEP_MIN:g} s)",
             )
     total = sw.duration
@@ -446,6 +492,55 @@ def _check_grid(src, sw: Sweep, col: Collocation) -> None:
             field,
             f"makes a sweep of {total:.3g} s, beyond the longest plan ({DURATION_MAX:g} s)",
         )
+    if not coarse:
+        return
+    for field, T, K, grid in fixed:
+        if T is not None and T / K > STEP_MAX and not field.startswith("sweep.hold"):
+            _too_coarse(src, sw, field, T, K, grid, label(grid))
+    if sw.kind == "continuous" and sw.rate is not None:
+        T, K = sw.duration, col.intervals
+        r = min(sw.ramp, 0.5 * T)
+        if r / (T / K) < RAMP_INTERVALS_MIN:
+            _too_coarse(src, sw, "sweep.rate", T, K, fixed[0][3], label(fixed[0][3]))
+
+
+def intervals_needed(sw: Sweep, T: float) -> int:
+    """Fewest intervals a fixed phase of T s needs: steps of at most STEP_MAX and, for a
+    continuous sweep with a rate, RAMP_INTERVALS_MIN intervals on each ramp."""
+    h = STEP_MAX
+    if sw.kind == "continuous" and sw.rate is not None:
+        h = min(h, min(sw.ramp, 0.5 * T) / RAMP_INTERVALS_MIN)
+    return math.ceil(T / h * (1 - 1e-12))
+
+
+def _too_coarse(src, sw: Sweep, field: str, T: float, K: int, grid: str, label: str) -> None:
+    """ScenarioError: the steps T / K are too long; how many intervals (or what ramp) would do."""
+    need = intervals_needed(sw, T)
+    h, key = T / K, grid.split(".")[-1]
+    r = min(sw.ramp, 0.5 * T) if sw.kind == "continuous" and sw.rate is not None else None
+    why = (
+        f"longer than the planner's longest step ({STEP_MAX:g} s; the actuator forces are "
+        "constant on a step and IPOPT does not converge on longer ones)"
+        if h > STEP_MAX
+        else f"so each {r:.3g} s acceleration ramp (sweep.ramp) is {r / h:.2g} of a step, less "
+        f"than the {RAMP_INTERVALS_MIN:g} that puts a collocation point on it"
+    )
+    fix = (
+        f"[collocation] {key} = {need} or more"
+        if need <= INTERVALS_MAX
+        else f"{need} intervals, more than the {INTERVALS_MAX} the planner accepts"
+    )
+    ramp_min = RAMP_INTERVALS_MIN * STEP_MAX
+    if r is not None and h <= STEP_MAX:  # only the ramp is too short for this grid
+        fix += f" (or sweep.ramp >= {RAMP_INTERVALS_MIN * h:.3g} s on these {K} intervals)"
+    elif r is not None and r < ramp_min and 0.5 * T >= ramp_min:  # the ramp sets the count
+        longer = math.ceil((T - sw.ramp + ramp_min) / STEP_MAX)  # T = |delta| / rate + ramp
+        fix += f" (or a longer sweep.ramp: {ramp_min:g} s needs {longer})"
+    raise ScenarioError(
+        src,
+        field,
+        f"makes a phase of {T:.4g} s: steps of {h:.3g} s on {label} = {K}, {why}; it needs {fix}",
+    )
 
 
 def _keys(src, where, table, allowed, required=frozenset()) -> None:
@@ -473,6 +568,19 @@ def _angle(src, field, value) -> float:
     return math.radians(v)
 
 
+def _band(src, field, value) -> float:
+    """A tolerance band (deg): within [BAND_MIN_DEG, BAND_MAX_DEG]."""
+    v = _num(src, field, value, lo=0.0, hi=BAND_MAX_DEG, strict_lo=True)
+    if v < BAND_MIN_DEG:
+        raise ScenarioError(
+            src,
+            field,
+            f"must be >= {BAND_MIN_DEG:g} deg, got {v:g}: a narrower band is below what the "
+            "solver resolves (its bounds are met to about 1e-8)",
+        )
+    return v
+
+
 def _sweep(src, s) -> Sweep:
     if not isinstance(s, dict):
         raise ScenarioError(src, "sweep", "must be a table")
@@ -487,9 +595,15 @@ def _sweep(src, s) -> Sweep:
         rate = s.get("rate")
         rate = None if rate is None else _num(src, "sweep.rate", rate, lo=0.0, strict_lo=True)
         ramp = _num(src, "sweep.ramp", s.get("ramp", 1.0), lo=0.0)
-        tol = math.radians(
-            _num(src, "sweep.tolerance_deg", s.get("tolerance_deg", 0.05), lo=0.0, strict_lo=True)
-        )
+        if rate is not None and ramp == 0.0:
+            raise ScenarioError(
+                src,
+                "sweep.ramp",
+                "must be > 0 s with a rate: a sweep starts and ends at rest, and ramp = 0 asks "
+                f"for a jump from rest to {rate:g} rad/s in no time (an infinite acceleration); "
+                "the paper's sweeps use ramp = 1.0",
+            )
+        tol = math.radians(_band(src, "sweep.tolerance_deg", s.get("tolerance_deg", 0.05)))
         return Sweep(kind, axis, (a0, a1), rate=rate, ramp=ramp, tolerance=tol)
     if kind == "dwell":
         angles = s["angles_deg"]
@@ -508,13 +622,7 @@ def _sweep(src, s) -> Sweep:
         mt = s.get("move_time")
         mt = None if mt is None else _num(src, "sweep.move_time", mt, lo=0.0, strict_lo=True)
         tol = math.radians(
-            _num(
-                src,
-                "sweep.angle_tolerance_deg",
-                s.get("angle_tolerance_deg", 0.01),
-                lo=0.0,
-                strict_lo=True,
-            )
+            _band(src, "sweep.angle_tolerance_deg", s.get("angle_tolerance_deg", 0.01))
         )
         still = _num(
             src, "sweep.still_tolerance", s.get("still_tolerance", 1e-3), lo=0.0, strict_lo=True
@@ -527,16 +635,16 @@ def _sweep(src, s) -> Sweep:
     f = s.get("frequency_hz")
     f = None if f is None else _num(src, "sweep.frequency_hz", f, lo=0.0, strict_lo=True)
     periods = _int(src, "sweep.periods", s.get("periods", 1), 1)
-    tol = math.radians(
-        _num(src, "sweep.tolerance_deg", s.get("tolerance_deg", 0.05), lo=0.0, strict_lo=True)
-    )
+    tol = math.radians(_band(src, "sweep.tolerance_deg", s.get("tolerance_deg", 0.05)))
     return Sweep(kind, axis, (mean,), amplitude=amp, frequency=f, periods=periods, tolerance=tol)
 
 
 def _objective(src, o, sweep: Sweep) -> Objective:
     _keys(src, "objective", o, _OBJECTIVE)
     free_time = sweep.duration is None
-    time = _num(src, "objective.time", o.get("time", 1.0 if free_time else 0.0), lo=0.0)
+    time = _num(
+        src, "objective.time", o.get("time", 1.0 if free_time else 0.0), lo=0.0, hi=WEIGHT_MAX
+    )
     if free_time and time == 0.0:
         raise ScenarioError(
             src,
@@ -544,24 +652,37 @@ def _objective(src, o, sweep: Sweep) -> Objective:
             "must be > 0 when the sweep leaves the duration free (no rate / move_time / frequency)",
         )
     t_ref = o.get("t_ref")
-    t_ref = None if t_ref is None else _num(src, "objective.t_ref", t_ref, lo=0.0)
+    t_ref = None if t_ref is None else _num(src, "objective.t_ref", t_ref, lo=0.0, hi=FORCE_MAX)
     return Objective(
         time=time,
-        effort=_num(src, "objective.effort", o.get("effort", 1e-4), lo=0.0),
+        effort=_num(src, "objective.effort", o.get("effort", 1e-4), lo=0.0, hi=WEIGHT_MAX),
         effort_kind=_choice(src, "objective.effort_kind", o.get("effort_kind", "tension"), EFFORTS),
         t_ref=t_ref,
-        smoothness=_num(src, "objective.smoothness", o.get("smoothness", 1e-4), lo=0.0),
+        smoothness=_num(
+            src, "objective.smoothness", o.get("smoothness", 1e-4), lo=0.0, hi=WEIGHT_MAX
+        ),
     )
 
 
 def _collocation(src, c) -> Collocation:
     _keys(src, "collocation", c, _COLLOCATION)
+
+    def count(key: str, default: int, lo: int) -> int:
+        k = _int(src, f"collocation.{key}", c.get(key, default), lo)
+        if k > INTERVALS_MAX:
+            raise ScenarioError(
+                src,
+                f"collocation.{key}",
+                f"must be <= {INTERVALS_MAX}, got {k} (the NLP grows linearly with the grid)",
+            )
+        return k
+
     return Collocation(
-        intervals=_int(src, "collocation.intervals", c.get("intervals", 100), 2),
+        intervals=count("intervals", 100, 2),
         degree=_degree(src, c.get("degree", 3)),
         scheme=_choice(src, "collocation.scheme", c.get("scheme", "radau"), SCHEMES),
-        move_intervals=_int(src, "collocation.move_intervals", c.get("move_intervals", 12), 2),
-        hold_intervals=_int(src, "collocation.hold_intervals", c.get("hold_intervals", 2), 1),
+        move_intervals=count("move_intervals", 12, 2),
+        hold_intervals=count("hold_intervals", 2, 1),
     )
 
 
@@ -585,6 +706,17 @@ def _limits(src, lim, robot: Robot) -> Limits:
     pmax = _vec(src, "limits.position_max", lim.get("position_max", list(home[:3] + 0.2)), 3)
     att_lo = _vec(src, "limits.attitude_min_deg", lim.get("attitude_min_deg", -89.0), 3)
     att_hi = _vec(src, "limits.attitude_max_deg", lim.get("attitude_max_deg", 89.0), 3)
+    for key, v in (
+        ("tension_min", tmin),
+        ("tension_max", tmax),
+        ("actuator_min", amin),
+        ("actuator_max", amax),
+    ):
+        big = np.nonzero(np.abs(v) > FORCE_MAX)[0]
+        if big.size:
+            raise ScenarioError(
+                src, f"limits.{key}", f"must be within +/-{FORCE_MAX:g} N, got {v[big[0]]:g}"
+            )
     for name, lo, hi in (
         ("tension", tmin, tmax),
         ("actuator", amin, amax),
@@ -681,11 +813,29 @@ def _solver(src, s) -> SolverOptions:
         _check_plugin_option(src, name, key, value)
     return SolverOptions(
         name=name,
-        max_iter=_int(src, "solver.max_iter", s.get("max_iter", 1000), 1),
-        tol=_num(src, "solver.tol", s.get("tol", 1e-8), lo=0.0, strict_lo=True),
+        max_iter=_max_iter(src, s.get("max_iter", 1000)),
+        tol=_num(src, "solver.tol", s.get("tol", 1e-8), lo=0.0, hi=TOL_MAX, strict_lo=True),
         verbose=verbose,
         options=dict(opts),
+        max_time=_num(
+            src,
+            "solver.max_time_s",
+            s.get("max_time_s", MAX_TIME_DEFAULT),
+            lo=0.0,
+            hi=MAX_TIME_MAX,
+            strict_lo=True,
+        ),
     )
+
+
+def _max_iter(src, value) -> int:
+    """solver.max_iter: 1 .. ITER_MAX (IPOPT reads it as a C int)."""
+    k = _int(src, "solver.max_iter", value, 1)
+    if k > ITER_MAX:
+        raise ScenarioError(
+            src, "solver.max_iter", f"must be <= {ITER_MAX}, got {k} (max_time_s bounds a solve)"
+        )
+    return k
 
 
 def _probe_nlp(name: str) -> tuple[dict, dict]:

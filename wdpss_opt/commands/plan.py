@@ -10,12 +10,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
-
-#: Most collocation intervals the command accepts (the NLP grows linearly with them).
-MAX_INTERVALS = 10_000
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,6 +35,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="write a 3-D animation of the planned sweep (.gif, or .mp4 with ffmpeg)",
     )
+    p.add_argument(
+        "--max-time",
+        type=float,
+        metavar="S",
+        help="time limit of the whole plan, s (default: the scenario's [solver] max_time_s, "
+        "else 180)",
+    )
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 
@@ -51,7 +56,8 @@ def default_plot_path(scenario: str, out: str | None) -> Path:
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..planning import plan, plot_plan
-    from ..scenario import load_scenario
+    from ..planning.progress import StderrProgress
+    from ..scenario import INTERVALS_MAX, MAX_TIME_MAX, load_scenario
     from .common import writable_output, write_failed
 
     sc = load_scenario(args.scenario)
@@ -59,8 +65,12 @@ def run(args: argparse.Namespace) -> int:
         if not (math.isfinite(args.wind) and args.wind >= 0):
             raise InputError("--wind: must be a finite speed >= 0 m/s")
         sc = sc.replace({"wind_speed": args.wind})
-    if args.intervals is not None and not 2 <= args.intervals <= MAX_INTERVALS:
-        raise InputError(f"--intervals: must be 2 .. {MAX_INTERVALS}, got {args.intervals}")
+    if args.max_time is not None and not (
+        math.isfinite(args.max_time) and 0 < args.max_time <= MAX_TIME_MAX
+    ):
+        raise InputError(f"--max-time: must be > 0 and <= {MAX_TIME_MAX:g} s, got {args.max_time}")
+    if args.intervals is not None and not 2 <= args.intervals <= INTERVALS_MAX:
+        raise InputError(f"--intervals: must be 2 .. {INTERVALS_MAX}, got {args.intervals}")
     plot = None if args.no_plot else Path(args.plot or default_plot_path(args.scenario, args.out))
     if args.out:  # before the solve: a bad path must not cost the plan
         writable_output("--out", args.out)
@@ -78,7 +88,12 @@ def run(args: argparse.Namespace) -> int:
             )
         writable_output("--animate", args.animate)
     p = plan(
-        sc, intervals=args.intervals, solver=args.solver, compile=True if args.compile else None
+        sc,
+        intervals=args.intervals,
+        solver=args.solver,
+        compile=True if args.compile else None,
+        max_time=args.max_time,
+        progress=StderrProgress() if not args.quiet and sys.stderr.isatty() else None,
     )
     saved = None
     if args.out:
@@ -106,8 +121,6 @@ FPS, MAX_FRAMES = 10, 200
 
 
 def _animate(sc, p, path: str, progress: bool) -> Path:
-    import sys
-
     from ..scene import animate
     from .common import write_failed
 
@@ -144,6 +157,14 @@ def _summary(sc, p, plot, out) -> None:
         f"  duration: {p.duration:.3f} s"
         + (f" ({st['frequency_hz']:.3f} Hz)" if "frequency_hz" in st else "")
     )
+    if st.get("cruise_reached") is False:
+        sw = sc.sweep
+        span = math.degrees(abs(sw.angles[1] - sw.angles[0]))
+        print(
+            f"  rate: cruise {sw.rate:g} rad/s never reached: {span:g} deg at that rate take "
+            f"less than the {sw.ramp:g} s ramp, so the ramps meet (ramp-ramp over "
+            f"{p.duration:.3g} s); peak rate {st['peak_rate']:.3f} rad/s"
+        )
     print(
         f"  tension: peak {p.tensions.max():.2f} N (wire {names[i_hi[1]]}, t = "
         f"{p.t[i_hi[0]]:.2f} s), minimum {p.tensions.min():.2f} N (wire {names[i_lo[1]]}, "

@@ -56,7 +56,7 @@ from .truth import DERIVATIVES, damping_truth, flow_signs, static_truth
 
 __all__ = ["Rig", "identify", "monte_carlo", "plan_oscillation", "run_frequency"]
 
-#: Wall-clock bound of one planner solve (s, IPOPT's max_wall_time) and its iteration limit.
+#: Time limit of one plan (s, the scenario's ``[solver] max_time_s``) and its iteration limit.
 PLAN_WALL_TIME = 300.0
 PLAN_MAX_ITER = 500
 #: Half-width of the band (m, deg) that holds the position and the other two angles at home in
@@ -138,7 +138,7 @@ def _scenario(test: ForcedOscillationTest, frequency: float, home: np.ndarray) -
                 "attitude_min_deg": lo.tolist(),
                 "attitude_max_deg": hi.tolist(),
             },
-            "solver": {"max_iter": PLAN_MAX_ITER, "options": {"max_wall_time": PLAN_WALL_TIME}},
+            "solver": {"max_iter": PLAN_MAX_ITER, "max_time_s": PLAN_WALL_TIME},
         },
         "source": f"{test.source} ({frequency:g} Hz)",
         "base_dir": str(Path(test.source).parent),

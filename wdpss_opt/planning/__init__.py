@@ -18,14 +18,17 @@ frequencies)`` the largest amplitude at each frequency (an ``Envelope``, with th
 
 from __future__ import annotations
 
+from ..errors import SolveTimeout
 from .batch import max_frequency, plan, plan_many, planner_for, to_scenario
 from .envelope import Envelope, max_amplitude, plot_envelope
 from .planner import Planner
 from .plot import plot_plan
+from .progress import Iterate
 from .result import Plan
 
 __all__ = [
     "Envelope",
+    "Iterate",
     "Plan",
     "Planner",
     "max_amplitude",
@@ -35,5 +38,6 @@ __all__ = [
     "planner_for",
     "plot_envelope",
     "plot_plan",
+    "SolveTimeout",
     "to_scenario",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import math
 import os
+import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from types import MappingProxyType
@@ -13,8 +14,10 @@ from typing import Any
 from ..errors import InfeasibleError, InputError, SolverError
 from ..model import Robot
 from ..scenario import Scenario, load_scenario, scenario_from_dict
+from . import diagnose
 from .planner import Planner
-from .problem import layout
+from .problem import check_intervals, check_steps, layout
+from .progress import Hook
 from .result import Plan
 
 #: Objective of a fixed-frequency feasibility probe: no time term; effort and smoothness only
@@ -65,16 +68,27 @@ def plan(
     solver: str | None = None,
     warm: bool = False,
     compile: bool | None = None,
+    max_time: float | None = None,
+    progress: Hook | None = None,
 ) -> Plan:
     """Plan one sweep (a Scenario, a scenario file or dict).
 
     ``intervals`` overrides the collocation grid, ``solver`` the scenario's NLP solver
     (ipopt | fatrop); ``warm=True`` starts from this process's last solution of the same shape
     (the NLP itself is always reused); ``compile``: see :mod:`wdpss_opt.planning.compiled`.
+    ``max_time`` (s, default the scenario's ``solver.max_time_s``) bounds the whole call, NLP
+    build included (:class:`~wdpss_opt.planning.progress.SolveTimeout` past it); ``progress``
+    is called after every IPOPT iteration (:mod:`wdpss_opt.planning.progress`).
     Raises InfeasibleError naming the binding constraint when the request cannot be met.
     """
+    started = time.perf_counter()
     sc = to_scenario(problem)
-    return planner_for(sc, intervals, solver, compile).solve(sc, warm=warm)
+    lay = layout(sc, check_intervals(intervals))
+    diagnose.check_request(sc, lay)  # before building anything
+    check_steps(sc, intervals)
+    return planner_for(sc, intervals, solver, compile).solve(
+        sc, warm=warm, check_statics=False, max_time=max_time, progress=progress, started=started
+    )
 
 
 def _plan_chunk(problems: list, kw: dict) -> list[Plan | InfeasibleError]:

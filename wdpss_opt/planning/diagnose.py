@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from ..errors import InfeasibleError, SolverError
-from ..scenario import AXES, Scenario
+from ..scenario import AXES, Scenario, ramp_motion
 from .nlp import NLP
 from .problem import CLEARANCE_SCREEN, Layout, rest_angles
 
@@ -60,7 +60,8 @@ def static_margin(sc: Scenario, X: np.ndarray, actuator: bool = False) -> float:
 
 
 def check_request(sc: Scenario, lay: Layout) -> None:
-    """Raise InfeasibleError if a sweep angle is outside the limits or a rest pose is not static."""
+    """Raise InfeasibleError if a sweep angle is outside the limits, the reference needs wire
+    speeds far above the limit (:func:`check_wire_speed`) or a rest pose is not static."""
     ax, lim = AXES[sc.sweep.axis], sc.limits
     lo, hi = lim.attitude_min[ax - 3], lim.attitude_max[ax - 3]
     extremes = [(p.start, p.end) for p in lay.phases]
@@ -74,6 +75,7 @@ def check_request(sc: Scenario, lay: Layout) -> None:
                 f"outside [limits] attitude_min_deg/attitude_max_deg "
                 f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg of {sc.source}"
             )
+    check_wire_speed(sc)
     rests = rest_angles(lay)
     if lim.clearance_min is not None and rests:
         Xs = np.tile(sc.robot.home, (len(rests), 1))
@@ -100,6 +102,7 @@ def check_request(sc: Scenario, lay: Layout) -> None:
                 + (f", wind {sc.wind_speed:.1f} m/s" if sc.wind_speed else "")
                 + ")"
                 + ("" if not np.isfinite(s) else f": best tension margin {s:.3g} N")
+                + f" [{sc.source}]"
             )
         cut = np.any(lim.actuator_min > lim.tension_min) or np.any(
             lim.actuator_max < lim.tension_max
@@ -114,6 +117,80 @@ def check_request(sc: Scenario, lay: Layout) -> None:
             )
         if lim.min_frequency_hz is not None and not where.startswith("hold"):
             check_rest_frequency(sc, X, a, where)
+
+
+#: The wire-speed check refuses a sweep only when the speed its reference needs at the home
+#: position is above this multiple of ``limits.wire_speed_max``: the plan may leave home inside
+#: the position box, which changes the lever arms; between the limit and this, the solve decides.
+WIRE_SPEED_SLACK = 2.0
+#: Times along the reference at which the wire-speed check looks.
+SPEED_SAMPLES = 41
+
+
+def reference_motion(sc: Scenario, n: int = SPEED_SAMPLES) -> tuple | None:
+    """``(t, angle, rate)`` (s, rad, rad/s) at n times along a prescribed reference (a
+    continuous sweep with a rate, an oscillation with a frequency), else None."""
+    sw, T = sc.sweep, sc.sweep.duration
+    if T is None or sw.kind == "dwell":
+        return None
+    t = np.linspace(0.0, T, n)
+    if sw.kind == "continuous":
+        angle, rate, _ = ramp_motion(t, sw.angles[0], sw.angles[1], T, sw.ramp)
+        return t, angle, rate
+    w = 2 * math.pi * sw.periods / T
+    return t, sw.angles[0] + sw.amplitude * np.sin(w * t), sw.amplitude * w * np.cos(w * t)
+
+
+def least_peak_speed(J: np.ndarray, ax: int, rate: float) -> tuple[float, int]:
+    """Smallest ``max_i |l_dot_i|`` (m/s) over the rates of the five other coordinates, with
+    ``l_dot = J Xd`` and ``Xd[ax] = rate`` (an LP), and the wire that has it at the optimum."""
+    n = J.shape[0]
+    others = [k for k in range(6) if k != ax]
+    Jo, ja = J[:, others], J[:, ax] * rate
+    # variables (v (5), s): min s, |Jo v + ja| <= s
+    c = np.zeros(6)
+    c[-1] = 1.0
+    A_ub = np.block([[Jo, -np.ones((n, 1))], [-Jo, -np.ones((n, 1))]])
+    res = linprog(c, A_ub=A_ub, b_ub=np.concatenate([-ja, ja]), bounds=[(None, None)] * 6)
+    if res.status != 0:
+        return float(np.abs(ja).max()), int(np.argmax(np.abs(ja)))
+    ldot = Jo @ res.x[:5] + ja
+    return float(res.x[-1]), int(np.argmax(np.abs(ldot)))
+
+
+def check_wire_speed(sc: Scenario) -> None:
+    """Raise InfeasibleError when the prescribed reference needs wire speeds far above
+    ``limits.wire_speed_max``: at the home position with the swept angle on the reference,
+    ``l_dot = J(X) Xd`` (the model's length Jacobian) can keep no wire below the limit times
+    WIRE_SPEED_SLACK, whatever the other five coordinates' rates (the least such peak, an LP)."""
+    ref = reference_motion(sc)
+    if ref is None:
+        return
+    t, angle, rate = ref
+    vmax, ax = sc.limits.wire_speed_max, AXES[sc.sweep.axis]
+    X = np.tile(sc.robot.home, (t.size, 1))
+    X[:, ax] = angle
+    J = np.asarray(sc.robot.length_jacobian(X))  # (N, n, 6)
+    pure = np.abs(J[:, :, ax] * rate[:, None]).max(axis=1)  # the swept angle alone
+    for k in np.argsort(-pure):
+        if pure[k] <= WIRE_SPEED_SLACK * vmax:
+            return  # the LP's peak is at most the pure rotation's
+        need, w = least_peak_speed(J[k], ax, float(rate[k]))
+        if need > WIRE_SPEED_SLACK * vmax:
+            names = sc.robot.geometry.wire_names
+            raise InfeasibleError(
+                f"wire speed limit: following the reference ({sc.sweep.axis} "
+                f"{math.degrees(angle[k]):.2f} deg at {abs(rate[k]):.4g} rad/s, t = "
+                f"{t[k]:.3f} s) needs wire {w + 1} ({names[w]}) at {need:.4g} m/s or more "
+                f"(at the home position, whatever the other coordinates do), above "
+                f"limits.wire_speed_max = {vmax:g} m/s [{sc.source}]; lower "
+                + (
+                    "sweep.rate"
+                    if sc.sweep.kind == "continuous"
+                    else "sweep.frequency_hz or sweep.amplitude_deg"
+                )
+                + " or raise the limit"
+            )
 
 
 def check_rest_frequency(sc: Scenario, X: np.ndarray, angle: float, where: str) -> None:

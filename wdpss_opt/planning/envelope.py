@@ -24,7 +24,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import InfeasibleError, InputError, SolverError
+from ..errors import InfeasibleError, InputError, SolverError, SolveTimeout
 from ..scenario import AXES, Scenario
 from .batch import (
     PROBE_OBJECTIVE,
@@ -254,6 +254,8 @@ def failure(exc: Exception) -> str:
     """What the planner named for a failed probe, short: the constraint (the message's first
     phrase, e.g. "tension limit", "attitude reference"), the limit working hardest when it names
     another, and "not proven" when the solve stopped at its iteration limit."""
+    if isinstance(exc, SolveTimeout):
+        return f"time limit ({exc.limit:g} s, solver.max_time_s)"
     if isinstance(exc, SolverError):
         return "not converged (stopped at the iteration limit on a feasible point)"
     msg = str(exc)

@@ -56,6 +56,7 @@ from ..model import Robot
 from .collocation import coefficients, nodes
 from .frequency import pivot_function
 from .problem import Layout
+from .progress import Monitor
 
 
 def point_function(robot: Robot, wind: bool, aero_data: str | None = None) -> ca.Function:
@@ -187,6 +188,7 @@ class NLP:
         self._build()
         self.symbolic_time = time.perf_counter() - t0
         self._solvers: dict = {}
+        self.monitor = Monitor(self.nx, self.ng)  # IPOPT's iteration callback (see .progress)
 
     # ------------------------------------------------------------------ index maps
     def _layout_maps(self, lay: Layout) -> None:
@@ -420,17 +422,31 @@ class NLP:
         tol: float,
         verbose: bool,
         derivatives: str = "custom",
+        max_time: float | None = None,
     ) -> ca.Function:
         """An nlpsol for this NLP, built on first use per (name, warm, options).
 
         ``derivatives`` (IPOPT): "custom" (the scattered interval derivatives), "casadi"
         (CasADi's AD through the mapped MX graph) or "expand" (the whole NLP expanded to one SX
-        graph): the latter two are the benchmark's baselines.
+        graph): the latter two are the benchmark's baselines. ``max_time`` (s): IPOPT's
+        ``max_wall_time``; IPOPT also reports every iteration to :attr:`monitor` (the deadline
+        of the whole plan and the progress hook, see :mod:`.progress`).
         """
-        key = (name, warm, repr(sorted(options.items())), max_iter, tol, verbose, derivatives)
+        key = (
+            name,
+            warm,
+            repr(sorted(options.items())),
+            max_iter,
+            tol,
+            verbose,
+            derivatives,
+            max_time,
+        )
         if key not in self._solvers:
             t0 = time.perf_counter()
-            opts = solver_options(name, warm, options, max_iter, tol, verbose)
+            opts = solver_options(name, warm, options, max_iter, tol, verbose, max_time)
+            if name == "ipopt":
+                opts["iteration_callback"] = self.monitor
             if name == "ipopt" and derivatives == "custom":
                 opts.update(jac_g=self.jac_g, grad_f=self.grad_f, hess_lag=self.hess_lag)
             elif name == "ipopt":
@@ -543,9 +559,16 @@ def derivative_functions(F: ca.Function, keep: np.ndarray) -> tuple[dict, dict]:
 
 
 def solver_options(
-    name: str, warm: bool, extra: dict, max_iter: int, tol: float, verbose: bool
+    name: str,
+    warm: bool,
+    extra: dict,
+    max_iter: int,
+    tol: float,
+    verbose: bool,
+    max_time: float | None = None,
 ) -> dict:
-    """Plugin options: quiet unless ``verbose``; warm starts keep the multipliers."""
+    """Plugin options: quiet unless ``verbose``; warm starts keep the multipliers; ``max_time``
+    (s) is IPOPT's ``max_wall_time`` (fatrop has no time option)."""
     if name == "ipopt":
         ip = {
             "print_level": 5 if verbose else 0,
@@ -557,6 +580,8 @@ def solver_options(
             "linear_solver": "mumps",
             "mumps_pivot_order": 0,
         }
+        if max_time is not None:
+            ip["max_wall_time"] = float(max_time)
         if warm:
             ip.update(
                 {

@@ -15,16 +15,17 @@ import time
 
 import numpy as np
 
-from ..errors import InfeasibleError, InputError, SolverError
-from ..scenario import AXES, STEP_MIN, Scenario
+from ..errors import InfeasibleError, InputError, SolverError, SolveTimeout
+from ..scenario import AXES, MAX_TIME_MAX, STEP_MIN, Scenario
 from . import diagnose, frequency
 from .guess import initial_guess
 from .nlp import NLP, nlp_for
-from .problem import Layout, guess_duration, layout
+from .problem import Layout, check_steps, cruise, guess_duration, layout
+from .progress import TIMEOUT_STATUSES, Hook
 from .result import Plan
 
 _OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "success", "Success"}
-H_MIN, H_MAX = STEP_MIN, 5.0  # bounds of a free step length, s
+H_MIN, H_MAX = STEP_MIN, 5.0  # bounds of a free step length, s (fixed ones: scenario.STEP_MAX)
 
 
 class Planner:
@@ -49,6 +50,7 @@ class Planner:
         self.scenario = scenario
         self.intervals = intervals
         self.solver_name = solver or scenario.solver.name
+        check_steps(scenario, intervals)  # before building: a grid that cannot work is named
         self.layout: Layout = layout(scenario, intervals)
         t0 = time.perf_counter()
         stages = self.solver_name == "fatrop"  # the stage form (see nlp)
@@ -58,14 +60,30 @@ class Planner:
         self.derivatives = "custom"  # see NLP.solver (the benchmark compares the others)
 
     def solve(
-        self, scenario: Scenario | None = None, warm: bool | None = None, check_statics: bool = True
+        self,
+        scenario: Scenario | None = None,
+        warm: bool | None = None,
+        check_statics: bool = True,
+        *,
+        max_time: float | None = None,
+        progress: Hook | None = None,
+        started: float | None = None,
     ) -> Plan:
         """Plan ``scenario`` (default: the planner's own; it must have the same shape).
 
         ``warm`` (default: True when this planner has solved before) starts from the previous
-        solution, its rates rescaled to the new durations.
+        solution, its rates rescaled to the new durations. ``max_time`` (s, default the
+        scenario's ``solver.max_time_s``) bounds the time from ``started`` (a
+        ``time.perf_counter()`` value, default: now) to the end of the solve: past it the solve
+        stops and :class:`~wdpss_opt.planning.progress.SolveTimeout` says where the time went.
+        ``progress`` is called with an :class:`~wdpss_opt.planning.progress.Iterate` after each
+        IPOPT iteration, and its ``close()``, if it has one, after the solve (see
+        :mod:`wdpss_opt.planning.progress`).
         """
+        started = time.perf_counter() if started is None else started
         sc = scenario or self.scenario
+        limit = sc.solver.max_time if max_time is None else _max_time(max_time)
+        deadline = started + limit
         lay = layout(sc, self.intervals)
         if lay.key != self.layout.key or sc.robot is not self.scenario.robot:
             raise InputError(
@@ -74,8 +92,11 @@ class Planner:
             )
         warm = self.last is not None if warm is None else warm
         if check_statics:
+            check_steps(sc, self.intervals)
             diagnose.check_request(sc, lay)
         nlp = self.nlp
+        if time.perf_counter() > deadline:
+            raise SolveTimeout(sc.source, limit, time.perf_counter() - started, "build")
         T_guess = [guess_duration(p) for p in lay.phases]
         data = _bounds(sc, lay, nlp, T_guess)
         if warm and self.last is not None:
@@ -95,6 +116,7 @@ class Planner:
                 so.tol,
                 so.verbose,
                 self.derivatives,
+                limit,
             )
         except RuntimeError as exc:
             lines = [ln for ln in str(exc).splitlines() if ln.strip()]
@@ -113,13 +135,21 @@ class Planner:
         )
         if lam_x is not None:
             args.update(lam_x0=lam_x, lam_g0=lam_g)
+        if time.perf_counter() > deadline:
+            raise SolveTimeout(sc.source, limit, time.perf_counter() - started, "build")
         t0 = time.perf_counter()
+        run = nlp.monitor.watch(deadline, limit, started, progress, data, nlp)
         try:
             res = solver(**args)
         except RuntimeError as exc:
             raise SolverError(f"{self.solver_name} failed: {str(exc).splitlines()[-1]}") from None
+        finally:
+            nlp.monitor.done()
+            if hasattr(progress, "close"):
+                progress.close()
         wall = time.perf_counter() - t0
         st = solver.stats()
+        _check_time(sc, st, run, limit, started, self.solver_name)
         out = {k: np.asarray(res[k].full()).ravel() for k in ("x", "g", "lam_g", "lam_x")}
         status = st.get("return_status", "unknown")
         if status == "Invalid_Option":
@@ -147,6 +177,7 @@ class Planner:
             "intervals": nlp.K,
             "degree": lay.degree,
             "scheme": lay.scheme,
+            "time_limit": limit,
         }
         self.build_time = 0.0  # paid once
         viol = diagnose.violations(nlp, out, data)
@@ -158,6 +189,34 @@ class Planner:
         diagnose.check_clearance(sc, plan, nlp)
         frequency.check_plan(sc, plan, nlp, out, data)
         return plan
+
+
+def _max_time(value: float) -> float:
+    """A time limit passed in code (s): finite and > 0."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"max_time: must be a number of seconds, got {value!r}")
+    if not (math.isfinite(value) and 0 < value <= MAX_TIME_MAX):
+        raise InputError(f"max_time: must be > 0 and <= {MAX_TIME_MAX:g} s, got {value!r}")
+    return float(value)
+
+
+def _check_time(sc: Scenario, st: dict, run, limit: float, started: float, name: str) -> None:
+    """SolveTimeout when the solver stopped on the time limit (IPOPT's ``max_wall_time`` or the
+    monitor's deadline), with IPOPT's last primal and dual infeasibility."""
+    status = st.get("return_status")
+    if not (run.stopped or status in TIMEOUT_STATUSES[:2]):
+        return
+    its = st.get("iterations") or {}
+    inf_pr, inf_du = its.get("inf_pr") or [math.nan], its.get("inf_du") or [math.nan]
+    raise SolveTimeout(
+        sc.source,
+        limit,
+        time.perf_counter() - started,
+        name,
+        int(st.get("iter_count", run.iterations)),
+        float(inf_pr[-1]),
+        float(inf_du[-1]),
+    )
 
 
 def _rescaled(nlp: NLP, last: dict, p_new: np.ndarray) -> np.ndarray:
@@ -277,6 +336,11 @@ def _plan(sc: Scenario, lay: Layout, nlp: NLP, out: dict, data: dict, stats: dic
     stats["tension_min"] = float(gt.min())
     stats["tension_max"] = float(gt.max())
     stats["wire_speed_max"] = float(np.abs(out["g"][nlp.ig_v]).max())
+    ax = AXES[sc.sweep.axis]
+    stats["peak_rate"] = float(np.abs(nodes[:, :, 6 + ax]).max())  # rad/s, the swept angle's
+    reached = cruise(sc.sweep)
+    if reached is not None:
+        stats["cruise_reached"] = reached
     if sc.sweep.kind == "oscillation":
         stats["frequency_hz"] = sc.sweep.periods / float(t[-1])
     holds = [k for k in range(K) if lay.phases[int(nlp.phase_of[k])].kind == "hold"]

@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..scenario import AXES, STEP_MIN, Scenario, ramp_profile
+from ..scenario import AXES, INTERVALS_MAX, Scenario, check_grid, ramp_profile
 from .frequency import needs_rows
 
 
@@ -115,12 +115,8 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
             phases.append(Phase("hold", Kh, hold, a, a, None, sw.tolerance, sw.still_tolerance))
         phases = tuple(phases)
         periodic = False
-    for p in phases:
-        if p.duration is not None and p.duration / p.K < STEP_MIN:
-            raise InputError(
-                f"{sc.source}: a {p.kind} phase of {p.duration:.3g} s on {p.K} intervals has "
-                f"steps of {p.duration / p.K:.3g} s, below the planner's shortest {STEP_MIN:g} s"
-            )
+    if intervals is not None:  # the loader checked the file's own grid for what needs no plan
+        check_grid(sc.source, sw, dataclasses.replace(col, intervals=K), True, coarse=False)
     aero = None if sc.aero_data is None else str(sc.aero_data)
     return Layout(
         phases,
@@ -133,6 +129,27 @@ def layout(sc: Scenario, intervals: int | None = None) -> Layout:
         clearance_rows(sc, phases),
         needs_rows(sc, phases, SCREEN_POINTS),
     )
+
+
+def check_intervals(intervals: int | None) -> int | None:
+    """An ``intervals`` argument (None: the scenario's): an integer 2 .. INTERVALS_MAX."""
+    if intervals is None:
+        return None
+    ok = isinstance(intervals, int) and not isinstance(intervals, bool)
+    if not ok or not 2 <= intervals <= INTERVALS_MAX:
+        raise InputError(f"intervals: must be an integer 2 .. {INTERVALS_MAX}, got {intervals!r}")
+    return intervals
+
+
+def check_steps(sc: Scenario, intervals: int | None = None) -> None:
+    """ScenarioError when the grid the planner would use (``intervals`` or the file's) has steps
+    longer than STEP_MAX or ramps shorter than RAMP_INTERVALS_MIN steps, naming the intervals
+    that would do (:func:`wdpss_opt.scenario.check_grid`). Called before any NLP is built;
+    :func:`layout` itself stays usable on any grid (the derivative tests use 3 intervals)."""
+    col = sc.collocation
+    if intervals is not None:
+        col = dataclasses.replace(col, intervals=check_intervals(intervals))
+    check_grid(sc.source, sc.sweep, col, intervals is not None)
 
 
 #: Elementary clearances farther than this (m) above ``clearance_min`` everywhere along the
@@ -164,6 +181,16 @@ def clearance_rows(sc: Scenario, phases) -> tuple[int, ...]:
     )
     c = np.asarray(mapped(X.T))  # (rows, poses)
     return tuple(int(i) for i in np.nonzero(c.min(axis=1) < cmin + CLEARANCE_SCREEN)[0])
+
+
+def cruise(sw) -> bool | None:
+    """Whether a continuous sweep with a rate reaches its cruise rate (None: no prescribed
+    rate). The ramps take ``min(ramp, T / 2)`` s each (:func:`~wdpss_opt.scenario.ramp_profile`):
+    when ``|delta| / rate < ramp`` they meet, the profile is ramp-ramp and its peak rate
+    ``2 |delta| / T`` stays below ``rate``."""
+    if sw.kind != "continuous" or sw.rate is None:
+        return None
+    return abs(sw.angles[1] - sw.angles[0]) / sw.rate >= sw.ramp
 
 
 def rest_angles(lay: Layout) -> list[tuple[float, str]]:
