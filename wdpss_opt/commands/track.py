@@ -7,8 +7,11 @@ file lists and prints the Table 1 comparison. ``--out`` writes one run's arrays 
 and kind, the controller's status per period; ``SimResult.load_npz`` reads it back); with
 ``all`` the controller name is added to the file name. A tracking file with ``[simulation]
 wires = "elastic"`` runs the elastic-wire plant and adds a line per run with the tension ripple
-and the nose vibration (``docs/tracking.md``, "Elastic wires"). Output folders are created,
-and checked for writing, before any run.
+and the nose vibration (``docs/tracking.md``, "Elastic wires"). A file with ``[fault]`` /
+``[[fault]]`` injects wire faults and prints one line per fault, ``fault: wire N break at T s:
+held`` (or ``safe stop`` / ``lost``), then the peak excursion, peak tension and detection delay
+(``docs/tracking.md``, "A wire breaks"). Output folders are created, and checked for writing,
+before any run.
 """
 
 from __future__ import annotations
@@ -83,7 +86,10 @@ def run(args: argparse.Namespace) -> int:
             _print_summary(summarise(res))
             if res.wires == "elastic":
                 print(_elastic_line(res))
+            for line in _fault_lines(res, setup.reference):
+                print(line)
     full = args.duration is None and all(r.diverged_at is None for r in results.values())
+    full = full and not setup.faults
     if not args.quiet:
         print(f"{setup.name}  ({setup.source})")
         if full and hasattr(setup.reference, "time_of") and _paper_like(setup.reference):
@@ -134,6 +140,22 @@ def _print_summary(s: dict) -> None:
             f"  contact: {c['pair']} from {c['time']:.3f} s to {c['end']:.3f} s, "
             f"deepest {c['clearance_mm']:.2f} mm"
         )
+
+
+def _fault_lines(res, reference) -> list[str]:
+    """``fault: wire N break at T s: held`` per fault, and its figures."""
+    from ..studies.campaigns import fault_outcomes
+
+    lines = []
+    for o in fault_outcomes(res, reference):
+        lines.append(f"fault: wire {o['wire']} {o['kind']} at {o['time']:g} s: {o['outcome']}")
+        delay = "not detected" if o["delay_ms"] is None else f"{o['delay_ms']:.0f} ms"
+        lines.append(
+            f"  peak excursion {o['peak_position_mm']:.3g} mm, {o['peak_angle_deg']:.3g} deg; "
+            f"peak tension {o['peak_tension']:.4g} N; detection delay {delay}; "
+            f"response {o['response']}; {o['reason']}"
+        )
+    return lines
 
 
 def _elastic_line(res) -> str:

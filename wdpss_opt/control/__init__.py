@@ -10,6 +10,7 @@ registry (:mod:`.registry`) is the one table of controller names and options.
 from __future__ import annotations
 
 from .base import Controller, Distributor, gain_matrix, pose_error
+from .faults import FaultMonitor, SafeStop
 from .paper_pd import (
     PaperPD,
     min_norm_nullspace,
@@ -23,6 +24,7 @@ from .reference import (
     PlanReference,
     Ramp,
     SetPoint,
+    Shifted,
     as_reference,
     from_scenario,
 )
@@ -33,6 +35,9 @@ __all__ = [
     "make_controller",
     "Controller",
     "Distributor",
+    "FaultMonitor",
+    "SafeStop",
+    "Shifted",
     "gain_matrix",
     "pose_error",
     "PaperPD",

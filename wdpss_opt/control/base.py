@@ -144,6 +144,14 @@ class Controller:
         #: (m, rad): measured poses farther from the reference are ``TRACKING_LOST``.
         self.error_limit = DEFAULT_ERROR_LIMIT
         self._x_ref: np.ndarray | None = None  # reference pose of this step (set by _step)
+        #: wire-fault detection (:class:`~wdpss_opt.control.faults.FaultMonitor`); None: off
+        self.fault_monitor: Any = None
+        #: wires found failed (0-based) and what was done about each (``observe_wires``)
+        self.failed: set[int] = set()
+        self.fault_log: list[dict[str, Any]] = []
+        #: the tensions (N) the last step planned, for the monitor (set with a monitor only)
+        self.planned_tensions: np.ndarray | None = None
+        self._last_X: np.ndarray | None = None  # the last measured pose (for the monitor)
 
     def reset(self, model: Robot, reference: Any, dt: float, load: Any = None) -> None:
         if not isinstance(model, Robot):
@@ -158,7 +166,85 @@ class Controller:
         self.model, self.reference, self.dt = model, reference, float(dt)
         self.load = as_load(load)
         self.set_status(ControllerStatus.OK)
+        self.failed, self.fault_log, self.planned_tensions = set(), [], None
+        self._last_X = None
         self._setup()
+        if self.fault_monitor is not None:
+            self.fault_monitor.reset(model, reference, self.dt)
+
+    # ------------------------------------------------------------------ wire faults
+    def observe_wires(self, t: float, tensions: np.ndarray, drum_lengths: np.ndarray) -> None:
+        """The wire measurements before a step: load-cell tensions (N) and drum-encoder
+        lengths (m). With a :attr:`fault_monitor`, a detected fault reconfigures the
+        controller (``docs/tracking.md``, "A wire breaks"); without one, nothing happens."""
+        mon = self.fault_monitor
+        if mon is None or self.model is None:
+            return
+        # planned tensions are trusted only from a step whose distribution succeeded (after a
+        # loss the clipped tensions of an infeasible distribution would read as more breaks)
+        planned = self.planned_tensions if self.status is ControllerStatus.OK else None
+        for i, kind in mon.update(t, tensions, drum_lengths, planned, self._last_X):
+            self._handle_fault(float(t), i, kind)
+
+    def _handle_fault(self, t: float, i: int, kind: str) -> None:
+        from .faults import limits_without
+
+        self.failed.add(i)
+        entry: dict[str, Any] = {"wire": i + 1, "kind": kind, "detected_at": t}
+        self.fault_log.append(entry)
+        if not self._reconfigure():
+            entry["response"] = "none: this controller cannot drop a wire"
+            return
+        lo, hi = limits_without(self.model, self.failed, float(getattr(self, "margin", 0.0)))
+        entry.update(self._respond(t, lo, hi, self.fault_monitor.response_for(i)))
+        if entry["response"] == "hold":
+            self._replan(t)
+
+    def _replan(self, t: float) -> None:
+        """After a hold: recompute what the law precomputed along the reference (MPC)."""
+
+    def _respond(self, t: float, lo: np.ndarray, hi: np.ndarray, mode: str) -> dict[str, Any]:
+        """Hold the reference when the reduced distribution is feasible along the rest of it
+        (response "auto" or "hold"), else plan a safe stop (see :mod:`.faults`)."""
+        from .faults import CHECK_STEP, SafeStop, feasible_along, holdable
+
+        ref, model = self.reference, self.model
+        T = float(ref.duration)
+        if mode != "safe-stop":
+            times = np.r_[np.arange(t, T, CHECK_STEP), T]
+            ok = feasible_along(model, ref, times, lo, hi, self.load)
+            if ok.all() or mode == "hold":
+                bad = "" if ok.all() else f" (infeasible from {times[np.argmin(ok)]:.3f} s)"
+                return {"response": "hold" + bad}
+        ramp = float(getattr(ref, "ramp", 1.0) or 1.0)
+        rate = float(getattr(ref, "rate", 0.157))
+        stop = SafeStop(ref, t, ref.sample(t)[0], ramp, rate)
+        tt = np.r_[np.arange(0.0, T, CHECK_STEP), T]
+        poses = np.vstack([stop.X1, np.asarray(ref.sample(tt)[0])])
+        loads = None
+        if self.load is not None:
+            loads = np.array([self._load(t, X, np.zeros(6)) for X in poses])
+        ok = holdable(model, poses, self.failed, lo, hi, loads)
+        if not ok.any():
+            return {"response": "none: no holdable attitude"}
+        d = np.max(np.abs(poses - stop.X1), axis=1)
+        j = int(np.argmin(np.where(ok, d, np.inf)))
+        stop = SafeStop(ref, t, poses[j], ramp, rate)
+        self._follow(stop)
+        return {"response": "safe-stop", "stop": stop.spec()}
+
+    def _reconfigure(self) -> bool:
+        """Drop the wires of :attr:`failed` (bounds [0, 0]); False when the law cannot."""
+        return False
+
+    def _set_reference(self, reference: Any) -> None:
+        """Follow a new reference from now on (a safe stop)."""
+        self.reference = reference
+
+    def _follow(self, reference: Any) -> None:
+        self._set_reference(reference)
+        if self.fault_monitor is not None:
+            self.fault_monitor.follow(reference)
 
     def set_status(self, status: ControllerStatus, detail: str = "") -> None:
         """Record the outcome of the current step (``detail``: why, with numbers)."""
@@ -186,6 +272,9 @@ class Controller:
             return np.full(n, np.nan)
         self._x_ref = None
         tau = np.asarray(self._step(t, X, Xd), dtype=float)
+        if self.fault_monitor is not None:
+            self.planned_tensions = self._planned_tensions(t, X, Xd, tau)
+            self._last_X = X
         if tau.shape != (n,) or not np.all(np.isfinite(tau)):
             bad = np.nonzero(~np.isfinite(tau.ravel()))[0] + 1
             self.set_status(
@@ -224,6 +313,13 @@ class Controller:
     def _step(self, t: float, X: np.ndarray, Xd: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def _planned_tensions(self, t, X, Xd, tau) -> np.ndarray | None:
+        """The tensions (N) this step's command is meant to give (default: the last
+        distribution's, ``_last_t``, when the law keeps one, else the command itself: at rest
+        the actuator force is the tension)."""
+        last = getattr(self, "_last_t", None)
+        return np.array(tau if last is None else last, dtype=float)
+
 
 class Distributor:
     """Tensions ``t`` with ``A t = w`` and ``t_min <= t <= t_max``, nearest to ``t_ref``.
@@ -244,6 +340,7 @@ class Distributor:
         t_ref: np.ndarray | None = None,
         margin: float = 0.0,
         backend: str = "tension-solver",
+        failed: Any = (),
     ) -> None:
         self.robot = robot
         self.n = n = robot.n_wires
@@ -251,7 +348,11 @@ class Distributor:
         self.hi = np.asarray(robot.tension_max, dtype=float) - margin
         if np.any(self.lo >= self.hi):
             raise InputError(f"Distributor: margin {margin} N leaves no room between the limits")
-        self.t_ref = 0.5 * (self.lo + self.hi) if t_ref is None else np.asarray(t_ref, float)
+        failed = sorted(int(i) for i in failed)  # failed wires: bounds [0, 0]
+        self.lo[failed] = self.hi[failed] = 0.0
+        self.t_ref = 0.5 * (self.lo + self.hi) if t_ref is None else np.array(t_ref, float)
+        if failed and self.t_ref.shape == (n,):
+            self.t_ref[failed] = 0.0
         if self.t_ref.shape != (n,):
             raise InputError(f"Distributor: t_ref must have shape ({n},), got {self.t_ref.shape}")
         if backend == "tension-solver":

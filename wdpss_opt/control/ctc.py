@@ -89,7 +89,16 @@ class ComputedTorque(Controller):
         )
         tens, ok, msg = self._dist.solve(X, w_wires, Af.reshape(6, self._n, order="F"))
         self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE, msg)
+        self._last_t = tens
         return tens - f_act
+
+    def _reconfigure(self) -> bool:
+        """Failed wires get tension bounds [0, 0] in the distribution (the rest carry it)."""
+        m = self.model
+        self._dist = Distributor(
+            m, t_ref=self.t_ref, margin=self.margin, backend=self.backend, failed=self.failed
+        )
+        return True
 
 
 def reference_actuation(
@@ -108,14 +117,15 @@ def reference_actuation(
 
 
 def reference_actuation_many(
-    model, reference, times: np.ndarray, load=None, margin: float = 0.0
+    model, reference, times: np.ndarray, load=None, margin: float = 0.0, failed=()
 ) -> tuple[np.ndarray, np.ndarray]:
     """Actuator forces (K, n) realising the reference at the times (K,), and an ok flag (K,).
 
     The reference's own tau when it has one; else batched inverse dynamics (one mapped CasADi
     call) and the tension distribution of ``wdpss_opt.tension`` for all times at once (the exact
     polygon solver for 8 wires, OSQP warm-started along the times otherwise), limits tightened by
-    ``margin``.
+    ``margin``. ``failed``: wires (0-based) whose tension bounds are [0, 0] (a wire fault; OSQP
+    then).
     """
     from ..tension import default_solver, distribute_many
 
@@ -131,15 +141,22 @@ def reference_actuation_many(
     w_wires, f_act, Af = (np.asarray(o.full()) for o in fn(Xr.T, Xdr.T, Xddr.T, W.T))
     n = model.n_wires
     A = Af.reshape(6, n, K, order="F").transpose(2, 0, 1)  # horzcat'ed blocks -> (K, 6, n)
+    t_min = np.asarray(model.tension_min) + margin
+    t_max = np.asarray(model.tension_max) - margin
+    solver = default_solver(model)
+    if len(failed):
+        t_min, t_max = t_min.astype(float), t_max.astype(float)
+        t_min[list(failed)] = t_max[list(failed)] = 0.0
+        solver = "osqp"
     batch = distribute_many(
         model,
         Xr,
         w_ext=-w_wires.T,
         include_gravity=False,
         A=A,
-        solver=default_solver(model),
-        t_min=np.asarray(model.tension_min) + margin,
-        t_max=np.asarray(model.tension_max) - margin,
+        solver=solver,
+        t_min=t_min,
+        t_max=t_max,
     )
     return batch.tensions - f_act.T, np.asarray(batch.ok, dtype=bool)
 

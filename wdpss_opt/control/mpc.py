@@ -511,12 +511,11 @@ class MPC(Controller):
         self.last_update = None
 
     def _linearise(self, K: int) -> None:
-        m, dt, ref = self.model, self.dt, self.reference
+        dt, ref = self.dt, self.reference
         tk = np.arange(K) * dt
         Xr, Xdr, _, _ = ref.sample(np.minimum(tk, ref.duration))
-        U, ok = reference_actuation_many(
-            m, ref, np.minimum(tk + 0.5 * dt, ref.duration), self.load, margin=self.margin
-        )
+        times = np.minimum(tk + 0.5 * dt, ref.duration)
+        U, ok = self._reference_inputs(times)
         self.reference_infeasible = int(np.sum(~ok))
         W = np.array([self._load(float(t), x, xd) for t, x, xd in zip(tk, Xr, Xdr, strict=True)])
         n, fns = self.n, self._fns
@@ -752,6 +751,49 @@ class MPC(Controller):
         )
         return self._U[j] + du
 
+    # ------------------------------------------------------------------ wire faults
+    def _reference_inputs(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """u_ref at the times (and ok flags); with failed wires, their tensions at 0 from the
+        grid index ``_replan_from`` on (the past keeps the full rig's inputs)."""
+        m, ref = self.model, self.reference
+        j0 = min(getattr(self, "_replan_from", 0), times.size) if self.failed else 0
+        if not self.failed:
+            return reference_actuation_many(m, ref, times, self.load, margin=self.margin)
+        U, ok = reference_actuation_many(m, ref, times, self.load, margin=self.margin)
+        if j0 < times.size:
+            U[j0:], ok[j0:] = reference_actuation_many(
+                m, ref, times[j0:], self.load, margin=self.margin, failed=sorted(self.failed)
+            )
+        return U, ok
+
+    def _reconfigure(self) -> bool:
+        """Failed wires: tension rows bounded to [0, 0] (the model then predicts the body under
+        the other wires; the failed wire's command only moves its own drum)."""
+        self._drop_failed()
+        return True
+
+    def _replan(self, t: float) -> None:
+        """After a hold: the reference inputs ``u_ref`` and the linearisation recomputed from
+        ``t`` on with the failed wires' tensions at 0 (so that the QP's optimum is again on the
+        reference: no steady offset)."""
+        self._replan_from = int(round(t / self.dt))
+        self._setup()
+        self._drop_failed()
+
+    def _drop_failed(self) -> None:
+        for i in self.failed:
+            self._lo[i] = self._hi[i] = 0.0
+
+    def _set_reference(self, reference: Any) -> None:
+        """A new reference (a safe stop): linearised anew, as at reset, failed wires kept."""
+        self.reference = reference
+        self._replan_from = int(round(getattr(reference, "t0", 0.0) / self.dt))
+        self._setup()
+        self._drop_failed()
+
+    def _planned_tensions(self, t, X, Xd, tau) -> np.ndarray:
+        return self._eval(X, Xd, tau, self._load(t, X, Xd))[1].copy()
+
     def _project(self, X, Xd, j, t, du, t0) -> tuple[np.ndarray, bool]:
         """Nearest du with t_min <= t(X, Xd, u_ref + du) <= t_max (tension is affine in tau)."""
         w = self._load(t, X, Xd)
@@ -762,7 +804,10 @@ class MPC(Controller):
         # In tension space: t = t0 + Tu du exactly, so min |du - du_c| over lo <= t <= hi is a
         # bounded least-squares problem in t (BVLS, exact active set).
         B = np.linalg.inv(Tu)
-        r = lsq_linear(B, du + B @ t0, bounds=(self._lo, self._hi), method="bvls")
+        hi = self._hi
+        if self.failed:  # bounds [0, 0]: BVLS needs lo < hi
+            hi = np.maximum(hi, self._lo + 1e-9)
+        r = lsq_linear(B, du + B @ t0, bounds=(self._lo, hi), method="bvls")
         x = B @ (r.x - t0)
         if r.success and np.all(np.isfinite(x)):
             t_p = self._eval(X, Xd, self._U[j] + x, w)[1]

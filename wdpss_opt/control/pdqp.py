@@ -63,4 +63,13 @@ class PDQP(Controller):
         w = self.Kp @ e + self.Kv @ edot - wg - self._load(t, X, Xd)
         tens, ok, msg = self._dist.solve(X, w, Af.reshape(6, self._n, order="F"))
         self.set_status(ControllerStatus.OK if ok else ControllerStatus.TENSION_INFEASIBLE, msg)
+        self._last_t = tens
         return tens
+
+    def _reconfigure(self) -> bool:
+        """Failed wires get tension bounds [0, 0] in the distribution (the rest carry it)."""
+        m = self.model
+        self._dist = Distributor(
+            m, t_ref=self.t_ref, margin=self.margin, backend=self.backend, failed=self.failed
+        )
+        return True

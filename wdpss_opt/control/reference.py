@@ -22,6 +22,7 @@ __all__ = [
     "PitchRamp",
     "Oscillation",
     "PlanReference",
+    "Shifted",
     "as_reference",
     "from_scenario",
 ]
@@ -223,6 +224,27 @@ class PlanReference:
             np.array([o[2] for o in outs]),
             None if any(x is None for x in taus) else np.array(taus),
         )
+
+
+class Shifted:
+    """A reference seen from ``start`` s on: ``sample(t) = base.sample(start + t)``, duration
+    ``base.duration - start`` (a run that starts mid-sweep, e.g. just before a wire fault).
+    ``ramp`` and ``rate`` are the base's (a safe stop uses them)."""
+
+    def __init__(self, base: Any, start: float) -> None:
+        if not (0 <= start < base.duration):
+            raise InputError(
+                f"Shifted: start must be within 0 .. {base.duration:g} s, got {start!r}"
+            )
+        self.base, self.start = base, float(start)
+        self.duration = float(base.duration) - self.start
+        self.ramp = getattr(base, "ramp", 1.0)
+        self.rate = getattr(base, "rate", 0.157)
+
+    def sample(self, t: Any):
+        if np.ndim(t) == 0:
+            return self.base.sample(self.start + float(t))
+        return self.base.sample(self.start + np.asarray(t, dtype=float))
 
 
 def as_reference(obj: Any) -> Any:

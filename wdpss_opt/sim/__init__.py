@@ -5,6 +5,7 @@
 * :mod:`.elastic`: :class:`ElasticPlant`, the rig on elastic wires (unilateral
   spring-dampers between the winches and the model), ``simulate(..., wires="elastic")``.
 * :mod:`.events`: slack events and re-tension impulses.
+* :mod:`.faults`: wire faults (:class:`WireFault`: a wire that breaks, a winch that sticks).
 * :mod:`.sensor`: pose noise and delay.
 * :mod:`.loop`: :func:`simulate`, the loop that holds a controller (any object with the
   :class:`wdpss_opt.signals.Controller` interface).
@@ -17,6 +18,7 @@ pitch when roll and yaw are zero, and well defined through +/-90 degrees of pitc
 
 from .elastic import ElasticPlant
 from .events import SlackEvent
+from .faults import WireFault
 from .loop import simulate
 from .plant import Plant, period_functions
 from .result import SimResult
@@ -29,6 +31,7 @@ __all__ = [
     "SensorModel",
     "SimResult",
     "SlackEvent",
+    "WireFault",
     "period_functions",
     "simulate",
 ]

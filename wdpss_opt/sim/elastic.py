@@ -50,6 +50,7 @@ from ..model import Robot
 from ..model.twist import ElasticTwistModel
 from ..rotations import euler_rate_map_np, rot_zyx_np
 from .events import SlackEvent
+from .faults import WireFault, elastic_fault_period_function
 from .plant import BodyState
 
 __all__ = [
@@ -247,6 +248,24 @@ class ElasticPlant(BodyState):
         self.omega: dict[str, float] = {}
         self._g = np.ones(n)
         self._ready = False
+        #: wire faults in effect (:meth:`apply_fault`, :mod:`wdpss_opt.sim.faults`)
+        self.broken = np.zeros(n, dtype=bool)
+        self.stuck = np.zeros(n, dtype=bool)
+        self._fper = None
+
+    def apply_fault(self, fault: WireFault) -> None:
+        """Put a wire fault into effect now: a break removes the spring (no force on the model
+        or the drum, which runs free), a stuck winch holds its unstretched length L_i."""
+        i = int(fault.wire)
+        if self._fper is None:
+            per = elastic_fault_period_function(self.robot, self.substeps, self.h)
+            self._fper = FastFunction(per)
+        if fault.kind == "break":
+            self.broken[i], self.stuck[i] = True, False
+            self._g[i] = -1.0  # no slack event: the wire is gone
+        else:
+            self.stuck[i] = True
+            self.x[18 + self.n + i] = 0.0  # the drum stops; the spring takes up the motion
 
     # .............................................................................. state
     def set_state(
@@ -328,8 +347,10 @@ class ElasticPlant(BodyState):
         return self.x[18 : 18 + self.n].copy()
 
     def tensions_now(self) -> np.ndarray:
-        """Wire tensions now (N, >= 0)."""
-        return np.asarray(self._forces(self.x, self.c)[0]).copy()
+        """Wire tensions now (N, >= 0; 0 on a broken wire)."""
+        t = np.asarray(self._forces(self.x, self.c)[0]).copy()
+        t[self.broken] = 0.0
+        return t
 
     def energy(self, tau: np.ndarray | None = None) -> tuple[float, float]:
         """(kinetic, potential) in J; potential: gravity, springs and ``tau . L`` (constant
@@ -355,7 +376,13 @@ class ElasticPlant(BodyState):
             raise InputError(
                 f"ElasticPlant.step: tau must be a finite ({self.n},) array, got {tau}"
             )
-        x_end, T, G, Xs = self._per(self.x, tau, w_ext, self.c)
+        if self._fper is None:
+            x_end, T, G, Xs = self._per(self.x, tau, w_ext, self.c)
+        else:
+            alive = (~self.broken).astype(float)
+            x_end, T, G, Xs = self._fper(
+                self.x, tau, w_ext, self.c, alive, self.stuck.astype(float)
+            )
         n, ns = self.n, self.substeps
         T = T.reshape(n, ns + 1, order="F")
         G = G.reshape(n, ns + 1, order="F")

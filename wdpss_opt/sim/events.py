@@ -73,15 +73,18 @@ def resolve(plant: Plant, tau: np.ndarray, w_ext: np.ndarray) -> None:
     if not plant.unilateral:
         return
     n = plant.n
+    broken = getattr(plant, "broken", None)
     if np.any(plant.s == 0):
         gap = plant.x[18 : 18 + n] - plant.lengths_rates(plant.x)[0]
-        for i in np.nonzero((plant.s == 0) & (gap < 0.0))[0]:
-            retension(plant, int(i))
+        closed = (plant.s == 0) & (gap < 0.0)
+        if broken is not None:
+            closed &= ~broken  # a broken wire never re-tensions
+        for i in np.nonzero(closed)[0]:
+            retension(plant, int(i), held=bool(plant.stuck[i]) if broken is not None else False)
     s0 = plant.s.copy()
     touching = np.zeros(n, dtype=bool)  # slackened at this instant (gap 0, speeds equal)
-    x = plant.x
     for _ in range(4 * 2 ** min(n, 10)):
-        _, t_all, _ = plant.dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, plant.s)
+        t_all = plant.wire_forces(tau, w_ext, plant.s)
         viol = ((plant.s == 1) & (t_all < 0.0)) | (touching & (plant.s == 0) & (t_all > 0.0))
         if not np.any(viol):
             break
@@ -93,12 +96,16 @@ def resolve(plant: Plant, tau: np.ndarray, w_ext: np.ndarray) -> None:
         else:
             plant.s[i] = 1.0
     for i in np.nonzero((s0 == 1) & (plant.s == 0))[0]:
-        _, t_all, _ = plant.dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, s0)
+        t_all = plant.wire_forces(tau, w_ext, s0)
         plant.events.append(SlackEvent(plant.t, int(i), "slack", float(t_all[i])))
 
 
-def retension(plant: Plant, i: int) -> None:
-    """Inelastic impulse that makes slack wire i taut again (drum and joint speeds match)."""
+def retension(plant: Plant, i: int, held: bool = False) -> None:
+    """Inelastic impulse that makes slack wire i taut again (drum and joint speeds match).
+
+    ``held``: the drum is held (a stuck winch, :mod:`.faults`): infinite drum inertia, drum
+    speed 0; the wire turns taut only if the impulse is positive (the joint moving away),
+    else it stays slack."""
     x = plant.x
     n = plant.n
     _, _, Hf = plant.dyn(x[0:3], x[3:12], x[12:15], x[15:18], np.zeros(n), np.zeros(6), plant.s)
@@ -106,6 +113,15 @@ def retension(plant: Plant, i: int) -> None:
     _, ld, Af = plant.lengths_rates(x)
     a = Af.reshape(6, n, order="F")[:, i].copy()
     Hia = np.linalg.solve(H, a)
+    if held:
+        impulse = ld[i] / (a @ Hia)
+        if plant.unilateral and impulse < 0.0:
+            return  # the joint approaches the held drum: the wire turns slack
+        plant.x[12:18] += Hia * impulse
+        plant.s[i] = 1.0
+        plant.sync_drums(np.arange(n) == i)
+        plant.events.append(SlackEvent(plant.t, i, "retension", float(impulse)))
+        return
     lwd = x[18 + n + i]
     impulse = (ld[i] - lwd) / (1.0 / plant.robot.geometry.actuator_inertia[i] + a @ Hia)
     impulse = max(impulse, 0.0)

@@ -14,6 +14,7 @@ from ..rotations import euler_rates_np, euler_zyx_from_matrix, rot_zyx_np, rotat
 from ..signals import Controller, ControllerStatus, Load, Reference, as_load
 from .elastic import ElasticPlant
 from .events import contact_events
+from .faults import WireFault, check_faults
 from .plant import Plant
 from .result import SimResult
 from .sensor import Sensor, SensorModel
@@ -110,6 +111,7 @@ def simulate(
     progress: Any = None,
     divergence: float = 0.5,
     clearances: bool = True,
+    faults: list[WireFault] | tuple[WireFault, ...] | None = None,
 ) -> SimResult:
     """Run the closed loop: plant (Eq. 6, unilateral wires) + sensor + controller at ``rate`` Hz.
 
@@ -147,6 +149,16 @@ def simulate(
         clearances: record the plant's smallest clearance in every period and the contacts
             (clearance below 0) after the run, batched (``result.clearance``,
             ``result.contacts``); False skips it.
+        faults: wire faults (:class:`~wdpss_opt.sim.faults.WireFault`, wire 0-based) put into
+            effect at the first period boundary at or after their time; recorded in
+            ``result.faults`` with the time they took effect (``docs/tracking.md``, "A wire
+            breaks").
+
+    Wire measurements: a controller with a method ``observe_wires(t, tensions,
+    drum_lengths)`` gets, before each ``step`` from the second period on, the load-cell
+    tensions (N) at the period boundary under the previous command and the drum-encoder
+    lengths (m), through the sensor model (:meth:`~wdpss_opt.sim.sensor.Sensor.measure_wires`).
+    Controllers without it are not affected.
 
     Raises :class:`InputError` for a run that cannot be computed (:func:`check_run`).
     """
@@ -157,6 +169,10 @@ def simulate(
     except InputError as exc:
         raise InputError(f"simulate: {exc}") from None
     T = float(T)
+    try:
+        fault_list = list(check_faults(faults, plant.n_wires, T))
+    except InputError as exc:
+        raise InputError(f"simulate: {exc}") from None
     dt = 1.0 / rate
     model = plant if controller_model is None else controller_model
     load = as_load(load)
@@ -193,8 +209,22 @@ def simulate(
     diverged_at = None
     stop = "complete"
     final_status = ControllerStatus.OK.value
+    observe = getattr(controller, "observe_wires", None)
+    applied: list[dict[str, Any]] = []
+    tau_prev = w_prev = None
     for k in range(K):
         t = k * dt
+        while fault_list and fault_list[0].time <= t + 1e-9 * dt:
+            f = fault_list.pop(0)
+            pl.apply_fault(f)
+            applied.append({"wire": f.wire + 1, "kind": f.kind, "time": t, "requested": f.time})
+        if observe is not None and tau_prev is not None:
+            tw = (
+                pl.tensions_now()
+                if isinstance(pl, ElasticPlant)
+                else pl.tensions_now(tau_prev, w_prev)
+            )
+            observe(t, *sens.measure_wires(tw, pl.x[18 : 18 + n]))
         p, R, v, om = pl.x[0:3].copy(), pl.R, pl.x[12:15].copy(), pl.x[15:18].copy()
         X_true = np.r_[p, euler_zyx_from_matrix(R)]
         Xm, Xdm = sens.measure(p, R, v, om)
@@ -224,6 +254,7 @@ def simulate(
         except np.linalg.LinAlgError:
             diverged_at, stop = t, "diverged: singular plant dynamics"
             break
+        tau_prev, w_prev = tau, w
         out["X"][k], out["twist"][k] = X_true, np.r_[v, om]
         out["X_ref"][k] = Xr
         out["tau"][k], out["tensions"][k], out["lo"][k], out["hi"][k] = tau, tens, lo, hi
@@ -270,6 +301,8 @@ def simulate(
             "diverged_at": diverged_at,
             "stop_reason": stop,
             "final_status": final_status,
+            "faults": applied,
+            "fault_log": [dict(e) for e in getattr(controller, "fault_log", [])],
         },
     )
 

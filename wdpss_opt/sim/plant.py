@@ -36,7 +36,8 @@ from ..errors import InputError
 from ..evaluators import FastFunction
 from ..model import Robot
 from ..rotations import euler_rate_map_np, euler_zyx_from_matrix, rot_zyx_np
-from .events import SlackEvent, resolve
+from .events import SlackEvent, resolve, retension
+from .faults import WireFault, fault_dynamics, fault_period_functions
 
 __all__ = ["Plant", "period_functions"]
 
@@ -146,6 +147,40 @@ class Plant(BodyState):
         self.t = 0.0
         self.events: list[SlackEvent] = []
         self.negative_tension_steps = 0
+        #: wire faults in effect (``docs/tracking.md``, "A wire breaks"): broken wires and
+        #: stuck (held) drums; :meth:`apply_fault` sets them.
+        self.broken = np.zeros(self.n, dtype=bool)
+        self.stuck = np.zeros(self.n, dtype=bool)
+        self._faulty = False
+
+    # .............................................................................. faults
+    def apply_fault(self, fault: WireFault) -> None:
+        """Put a wire fault into effect now (see :mod:`wdpss_opt.sim.faults` for the physics)."""
+        i = int(fault.wire)
+        if fault.kind == "break":  # the mask alone: the plant's own functions still apply
+            self.broken[i] = True
+            self.stuck[i] = False
+            self.s[i] = 0.0
+            return
+        if not self._faulty:  # a held drum needs the constrained dynamics
+            sub, per = fault_period_functions(self.robot, self.substeps, self.h)
+            self._fsub, self._fper = FastFunction(sub), FastFunction(per)
+            self._frhs = FastFunction(fault_dynamics(self.robot))
+            self._faulty = True
+        self.stuck[i] = True
+        self.x[18 + self.n + i] = 0.0  # the drum stops at once
+        if self.s[i] == 1:
+            # against a held drum: the re-tension impulse if the joint moves away, else slack
+            self.s[i] = 0.0
+            retension(self, i, held=True)
+
+    def wire_forces(self, tau: np.ndarray, w_ext: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Per wire the tension with the taut mask ``s`` (would-be tension of slack wires;
+        ``m_i l_ddot_i`` for a slack stuck wire), faults included."""
+        x = self.x
+        if not self._faulty:
+            return self.dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, s)[1]
+        return self._frhs(x, tau, w_ext, s, self.stuck.astype(float))[1]
 
     # .............................................................................. state
     def set_state(self, X: np.ndarray, Xd: np.ndarray | None = None, t: float = 0.0) -> None:
@@ -171,6 +206,8 @@ class Plant(BodyState):
         n = self.n
         self.x[18 : 18 + n][which] = lengths[which]
         self.x[18 + n :][which] = ld[which]
+        if self._faulty:
+            self.x[18 + n :][self.stuck] = 0.0  # held drums do not move
 
     def energy(self) -> tuple[float, float]:
         """(kinetic, potential) energy in J (potential of gravity only)."""
@@ -179,9 +216,7 @@ class Plant(BodyState):
 
     def tensions_now(self, tau: np.ndarray, w_ext: np.ndarray) -> np.ndarray:
         """Tensions in the wires now (0 on slack wires) under the actuator forces tau."""
-        x = self.x
-        _, t_all, _ = self.dyn(x[0:3], x[3:12], x[12:15], x[15:18], tau, w_ext, self.s)
-        return self.s * t_all
+        return self.s * self.wire_forces(tau, w_ext, self.s)
 
     # .............................................................................. stepping
     def step(self, tau: np.ndarray, w_ext: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -195,14 +230,18 @@ class Plant(BodyState):
             raise InputError(f"Plant.step: tau must be a finite ({self.n},) array, got {tau}")
         resolve(self, tau, w_ext)
         t_start = self.tensions_now(tau, w_ext)
-        x_end, T, G, _ = self._per(self.x, tau, w_ext, self.s)
+        if self._faulty:
+            x_end, T, G, _ = self._fper(self.x, tau, w_ext, self.s, self.stuck.astype(float))
+        else:
+            x_end, T, G, _ = self._per(self.x, tau, w_ext, self.s)
         n, ns = self.n, self.substeps
         T = T.reshape(n, ns, order="F")
         G = G.reshape(n, ns, order="F")
         taut = self.s == 1
         ok = not np.any(T[taut, :] < 0.0)
         if self.unilateral:
-            ok = ok and not np.any(G[~taut, :] < 0.0)
+            watch = ~taut & ~self.broken
+            ok = ok and not np.any(G[watch, :] < 0.0)
         elif not ok:
             self.negative_tension_steps += 1  # bilateral rods: counted, never hidden
             ok = True
@@ -222,7 +261,10 @@ class Plant(BodyState):
             resolve(self, tau, w_ext)
             tk = self.tensions_now(tau, w_ext)
             lo, hi = np.minimum(lo, tk), np.maximum(hi, tk)
-            x_next, _, _ = self._sub(self.x, tau, w_ext, self.s)
+            if self._faulty:
+                x_next, _, _ = self._fsub(self.x, tau, w_ext, self.s, self.stuck.astype(float))
+            else:
+                x_next, _, _ = self._sub(self.x, tau, w_ext, self.s)
             self.x = x_next.copy()
         self.t = t0 + self.dt
         return t_start, lo, hi

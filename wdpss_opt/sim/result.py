@@ -139,6 +139,18 @@ class SimResult:
         return None
 
     @property
+    def faults(self) -> list[dict[str, Any]]:
+        """The wire faults of the run, as they took effect: ``{"wire"`` (1-based), ``"kind"``,
+        ``"time"`` (s, the period boundary), ``"requested"`` (s)``}``; [] for none."""
+        return [dict(f) for f in self.info.get("faults", [])]
+
+    @property
+    def fault_log(self) -> list[dict[str, Any]]:
+        """What the controller detected and did (its ``fault_log``): per detection the wire
+        (1-based), kind, ``detected_at`` (s), response and, for a safe stop, its target."""
+        return [dict(f) for f in self.info.get("fault_log", [])]
+
+    @property
     def wires(self) -> str:
         """The plant's wires: "rigid" or "elastic" (older files: "rigid")."""
         return str(self.info.get("wires", "rigid"))
@@ -242,9 +254,11 @@ class SimResult:
         "retension"), event_value (the would-be tension in N, or the impulse in N s); the
         counts slack_events and slack_times as before; controller, t_min, t_max,
         negative_tension_steps, and info (JSON: rate, substeps, duration, diverged_at,
-        stop_reason, final_status, wires ("rigid" or "elastic"), nose_point; elastic runs
-        also omega_max, wire_damping, initial_tensions). With clearances: clearance (K,) and
-        the contacts as contact_time, contact_end, contact_pair, contact_clearance.
+        stop_reason, final_status, wires ("rigid" or "elastic"), nose_point, faults (the
+        wire faults with the times they took effect), fault_log (the controller's
+        detections); elastic runs also omega_max, wire_damping, initial_tensions). With
+        clearances: clearance (K,) and the contacts as contact_time, contact_end,
+        contact_pair, contact_clearance.
         """
         path = Path(path)
         ev = self.events

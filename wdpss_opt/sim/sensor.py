@@ -1,4 +1,5 @@
-"""The pose sensor: white noise on position, attitude and rates, and a delay.
+"""The pose sensor: white noise on position, attitude and rates, and a delay; and the wire
+sensors a rig has (load cells and drum encoders, :meth:`Sensor.measure_wires`).
 
 The attitude noise is a random rotation ``exp([dtheta]x) R`` applied on the left of the true
 rotation; the controller sees Z-Y-X Euler angles ``X`` and their rates ``Xd``.
@@ -28,6 +29,8 @@ class SensorModel:
         rate_noise: (m/s, rad/s) per axis on the Euler-angle rates handed to the controller.
         delay: periods between the sample and the controller seeing it.
         seed: random seed (numpy default_rng).
+        tension_noise: N, white noise of the load cells (wire tensions, read >= 0).
+        length_noise: m, white noise of the drum encoders (paid-out drum lengths).
     """
 
     position_noise: float = 0.0
@@ -35,9 +38,11 @@ class SensorModel:
     rate_noise: tuple[float, float] = (0.0, 0.0)
     delay: int = 0
     seed: int | None = 0
+    tension_noise: float = 0.0
+    length_noise: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("position_noise", "attitude_noise"):
+        for name in ("position_noise", "attitude_noise", "tension_noise", "length_noise"):
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):
                 raise InputError(f"SensorModel.{name} must be >= 0, got {v}")
@@ -56,6 +61,22 @@ class Sensor:
         self.m = model
         self.rng = np.random.default_rng(model.seed)
         self.buf: deque[tuple[np.ndarray, np.ndarray]] = deque()
+        # the wire sensors draw from their own generator: the pose noise is the same with them
+        self.wire_rng = np.random.default_rng(None if model.seed is None else model.seed + 1)
+
+    def measure_wires(
+        self, tensions: np.ndarray, drum_lengths: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Load-cell tensions (N, clipped at 0: a load cell reads no push) and drum-encoder
+        lengths (m) with the model's white noise; no delay."""
+        m = self.m
+        t = np.array(tensions, dtype=float)
+        lw = np.array(drum_lengths, dtype=float)
+        if m.tension_noise > 0:
+            t += self.wire_rng.normal(0.0, m.tension_noise, t.shape)
+        if m.length_noise > 0:
+            lw += self.wire_rng.normal(0.0, m.length_noise, lw.shape)
+        return np.maximum(t, 0.0), lw
 
     def measure(self, p, R, v, omega) -> tuple[np.ndarray, np.ndarray]:
         m = self.m

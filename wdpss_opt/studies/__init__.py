@@ -8,7 +8,15 @@
 ``scripts/tracking_figures.py`` runs the whole study behind ``docs/tracking.md``.
 """
 
-from .campaigns import attachment_curve, gain_curve, monte_carlo, noise_curve, run_cases, summarise
+from .campaigns import (
+    attachment_curve,
+    fault_outcomes,
+    gain_curve,
+    monte_carlo,
+    noise_curve,
+    run_cases,
+    summarise,
+)
 from .table1 import Table1, paper_table1, table1
 from .tracking import TrackingSetup, load_tracking, run
 
@@ -16,6 +24,7 @@ __all__ = [
     "Table1",
     "TrackingSetup",
     "attachment_curve",
+    "fault_outcomes",
     "gain_curve",
     "load_tracking",
     "monte_carlo",

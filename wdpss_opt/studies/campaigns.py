@@ -18,7 +18,11 @@ from .table1 import table1
 from .tracking import TrackingSetup, load_tracking, run
 
 __all__ = [
+    "HELD_ERROR",
+    "REST_SPEED",
+    "STOP_ERROR",
     "attachment_curve",
+    "fault_outcomes",
     "gain_curve",
     "monte_carlo",
     "noise_curve",
@@ -70,6 +74,99 @@ def summarise(res: SimResult, reference: Any = None) -> dict[str, Any]:
         out["table1_mean_abs_error_deg"] = float(np.abs(err).mean())
         out["table1_max_abs_error_deg"] = float(np.abs(err).max())
     return out
+
+
+#: "held": the pose stays within (m, rad) of the reference from the fault to the end.
+HELD_ERROR = (0.01, math.radians(1.0))
+#: "safe stop": at the end the pose is within (m, rad) of the stop's target ...
+STOP_ERROR = (1e-3, math.radians(0.1))
+#: ... and at rest: every twist component below this (m/s, rad/s).
+REST_SPEED = 1e-3
+_TENSION_TOL = 1e-6
+
+
+def fault_outcomes(res: SimResult, reference: Any) -> list[dict[str, Any]]:
+    """The outcome of every wire fault of a run (``docs/tracking.md``, "A wire breaks").
+
+    Per fault (``res.faults``): ``outcome`` "held" (the run completed on the reference with
+    the pose within :data:`HELD_ERROR` of it and the other wires' tensions within their limits
+    from the fault on), "safe stop" (the controller planned a stop, and the run ended at rest,
+    :data:`REST_SPEED`, within :data:`STOP_ERROR` of its target, tensions in limits) or "lost"
+    (diverged, tensions out of limits, no holdable attitude, ...; ``reason`` says which);
+    ``detected_at`` (s) and ``delay_ms`` (None when not detected); ``response`` (the
+    controller's); ``peak_position_mm`` and ``peak_angle_deg``: the largest position error and
+    SO(3) angle from the reference the controller followed (the stop, after a safe stop), from
+    the fault to the end; ``peak_tension`` (N, the other wires, substep maxima).
+    ``reference``: the run's reference (the one given to ``simulate``).
+    """
+    from ..control.faults import SafeStop
+    from ..rotations import rot_zyx_np, rotation_angle
+
+    out = []
+    logs = res.fault_log
+    for f in res.faults:
+        i = int(f["wire"]) - 1
+        k0 = int(np.searchsorted(res.t, f["time"] - 1e-12))
+        log = next((e for e in logs if e["wire"] == f["wire"]), None)
+        row: dict[str, Any] = {
+            "wire": f["wire"],
+            "kind": f["kind"],
+            "time": float(f["time"]),
+            "detected_at": None if log is None else float(log["detected_at"]),
+            "delay_ms": None if log is None else 1e3 * (log["detected_at"] - f["time"]),
+            "response": "none: not detected" if log is None else str(log.get("response")),
+        }
+        X_ref = res.X_ref
+        target = None
+        if log is not None and "stop" in log:
+            sp = {k: v for k, v in log["stop"].items() if k != "t_rest"}
+            stop = SafeStop(reference, **sp)
+            X_ref = np.asarray(stop.sample(res.t)[0])
+            target = stop.target
+        post = slice(k0, None)
+        other = np.arange(res.tau.shape[1]) != i
+        if res.t.size > k0:
+            dp = np.linalg.norm(res.X[post, :3] - X_ref[post, :3], axis=1)
+            Rr = rot_zyx_np(X_ref[post, 3:])
+            da = rotation_angle(np.einsum("kji,kjl->kil", Rr, res.R[post]))
+            lo, hi = res.tension_lo[post][:, other], res.tension_hi[post][:, other]
+            row["peak_position_mm"] = float(1e3 * dp.max())
+            row["peak_angle_deg"] = float(np.degrees(da.max()))
+            row["peak_tension"] = float(hi.max())
+            in_limits = bool(
+                np.all(lo >= res.t_min[other] - _TENSION_TOL)
+                and np.all(hi <= res.t_max[other] + _TENSION_TOL)
+            )
+        else:
+            dp = da = np.zeros(1)
+            row.update(peak_position_mm=float("nan"), peak_angle_deg=float("nan"))
+            row["peak_tension"] = float("nan")
+            in_limits = False
+        row["outcome"], row["reason"] = _outcome(res, row, dp, da, in_limits, target)
+        out.append(row)
+    return out
+
+
+def _outcome(res, row, dp, da, in_limits, target) -> tuple[str, str]:
+    resp = row["response"]
+    if res.diverged_at is not None:
+        return "lost", f"{res.stop_reason} at {res.diverged_at:.3f} s"
+    if resp.startswith("none: no holdable"):
+        return "lost", "no attitude along the reference is holdable without the wire"
+    if not in_limits:
+        return "lost", "tensions of the other wires out of their limits"
+    if target is not None:
+        speed = float(np.abs(res.twist[-1]).max())
+        e_p = float(np.linalg.norm(res.X[-1, :3] - target[:3]))
+        from ..rotations import rot_zyx_np, rotation_angle
+
+        e_a = float(rotation_angle(rot_zyx_np(target[3:]).T @ res.R[-1]))
+        if speed < REST_SPEED and e_p < STOP_ERROR[0] and e_a < STOP_ERROR[1]:
+            return "safe stop", "at rest at a holdable attitude"
+        return "lost", f"not at rest at the stop's target (speed {speed:.3g}, {e_p:.3g} m)"
+    if dp.max() <= HELD_ERROR[0] and da.max() <= HELD_ERROR[1]:
+        return "held", "sweep completed within the error bound"
+    return "lost", "pose error beyond the held bound"
 
 
 def _case(case: dict[str, Any], setups: dict[str, TrackingSetup]) -> dict[str, Any]:
@@ -159,7 +256,7 @@ def monte_carlo(
         raise InputError(f"monte_carlo: n_runs must be a whole number >= 1, got {n_runs}")
     cases = [
         {
-            "setup": str(setup_path),
+            "setup": str(Path(setup_path).resolve()),  # absolute: workers run elsewhere
             "controller": controller,
             "tag": i,
             "duration": duration,
@@ -193,7 +290,7 @@ def gain_curve(
     kv0 = np.asarray(o.get("kv", (140.0, 40.0)), dtype=float)
     cases = [
         {
-            "setup": str(setup_path),
+            "setup": str(Path(setup_path).resolve()),  # absolute: workers run elsewhere
             "controller": controller,
             "duration": duration,
             "tag": float(s),
@@ -217,7 +314,7 @@ def noise_curve(
     position noise scaled alongside at 2 mm per degree)."""
     cases = [
         {
-            "setup": str(setup_path),
+            "setup": str(Path(setup_path).resolve()),  # absolute: workers run elsewhere
             "controller": c,
             "duration": duration,
             "tag": (c, float(a)),
@@ -242,7 +339,7 @@ def attachment_curve(
     """The paper's second claim: error against the structure-matrix (attachment) error."""
     cases = [
         {
-            "setup": str(setup_path),
+            "setup": str(Path(setup_path).resolve()),  # absolute: workers run elsewhere
             "controller": c,
             "duration": duration,
             "tag": (c, float(e), k),

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..control import Controller
 from ..control.base import ControllerOptionError
+from ..control.faults import RESPONSES, FaultMonitor
 from ..control.reference import PlanReference, from_scenario
 from ..control.registry import CONTROLLERS, make_controller
 from ..errors import InputError, ScenarioError
@@ -36,8 +37,9 @@ from ..evaluators import FastFunction
 from ..fields import Fields, read_toml
 from ..geometry import perturbed_geometry
 from ..model import Robot
-from ..sim import SensorModel, SimResult, simulate
+from ..sim import SensorModel, SimResult, WireFault, simulate
 from ..sim.elastic import needed_substeps, omega_max
+from ..sim.faults import FAULT_KINDS
 from ..sim.loop import MAX_RATE, MAX_SUBSTEPS, MIN_RATE, WIRES, check_run
 
 __all__ = ["TrackingSetup", "load_tracking", "run"]
@@ -51,10 +53,12 @@ _TOP = {
     "simulation",
     "sensor",
     "model_error",
+    "fault",
 } | set(CONTROLLERS)
 _SIM = {"rate_hz", "substeps", "duration", "unilateral", "wires"}
 _SENSOR = {"position_noise_mm", "attitude_noise_deg", "rate_noise", "delay_periods", "seed"}
 _MODEL_ERR = {"attach_mm", "base_mm", "mass_rel", "inertia_rel", "aero_rel", "seed"}
+_FAULT = {"wire", "time_s", "kind", "response"}
 
 
 # ---------------------------------------------------------------------------------- setup
@@ -77,6 +81,16 @@ class TrackingSetup:
     sensor: SensorModel = SensorModel()
     model_error: dict[str, float] = dataclasses.field(default_factory=dict)
     data: dict = dataclasses.field(default_factory=dict, repr=False)
+    #: wire faults (``[fault]`` / ``[[fault]]``, wire 0-based here) and the response to each
+    faults: tuple[WireFault, ...] = ()
+    fault_responses: tuple[str, ...] = ()
+
+    def fault_monitor(self) -> FaultMonitor | None:
+        """A new fault monitor with the file's responses (None without faults)."""
+        if not self.faults:
+            return None
+        per = {f.wire: r for f, r in zip(self.faults, self.fault_responses, strict=True)}
+        return FaultMonitor("auto", per)
 
     def controller_model(self) -> Robot:
         """The controller's rig: the plant, or a perturbed copy when model errors are set."""
@@ -251,6 +265,8 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
         elif k in me:
             lo = 0.0 if k in ("attach_mm", "base_mm") else -0.99
             model_error[k] = _num(src, f"model_error.{k}", me[k], lo)
+    run_time = reference.duration + 2.0 / rate if dur is None else dur
+    faults, responses = _faults(src, data.get("fault"), sc.robot, run_time)
     setup = TrackingSetup(
         name=str(data.get("name", sc.name)),
         source=src,
@@ -267,6 +283,8 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
         sensor=sensor,
         model_error=model_error,
         data=data,
+        faults=faults,
+        fault_responses=responses,
     )
     for name in CONTROLLERS:  # fail now, not in the middle of a batch
         try:
@@ -276,6 +294,54 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
         except InputError as exc:
             raise _err(src, name, str(exc)) from None
     return setup
+
+
+def _faults(
+    src: str, table: Any, robot: Robot, run_time: float
+) -> tuple[tuple[WireFault, ...], tuple[str, ...]]:
+    """``[fault]`` (one table) or ``[[fault]]`` (several): wire (1-based), time_s, kind,
+    response; ScenarioError naming ``fault`` or ``fault[k].<field>`` and the reason."""
+    if table is None:
+        return (), ()
+    many = isinstance(table, list)
+    tables = table if many else [table]
+    if not tables or not all(isinstance(t, dict) for t in tables):
+        raise _err(src, "fault", "must be a table [fault] or tables [[fault]]")
+    faults, responses, seen = [], [], set()
+    n = robot.n_wires
+    for k, t in enumerate(tables):
+        where = f"fault[{k}]" if many else "fault"
+        t = _keys(src, where, t, _FAULT)
+        w = t.get("wire")
+        if isinstance(w, bool) or not isinstance(w, int):
+            raise _err(src, f"{where}.wire", f"must be a wire number 1 .. {n}, got {w!r}")
+        if not 1 <= w <= n:
+            raise _err(src, f"{where}.wire", f"wire {w} out of range: the rig has wires 1 .. {n}")
+        if w in seen:
+            raise _err(src, f"{where}.wire", f"wire {w} has a fault already (one per wire)")
+        seen.add(w)
+        if "time_s" not in t:
+            raise _err(src, f"{where}.time_s", "missing: the time of the fault (s)")
+        ts = _num(src, f"{where}.time_s", t["time_s"], 0.0)
+        if ts >= run_time:
+            raise _err(src, f"{where}.time_s", f"{ts:g} s is beyond the run ({run_time:g} s)")
+        kind = t.get("kind", "break")
+        if kind not in FAULT_KINDS:
+            raise _err(
+                src,
+                f"{where}.kind",
+                f"must be one of {', '.join(map(repr, FAULT_KINDS))}, got {kind!r}",
+            )
+        resp = t.get("response", "auto")
+        if resp not in RESPONSES:
+            raise _err(
+                src,
+                f"{where}.response",
+                f"must be one of {', '.join(map(repr, RESPONSES))}, got {resp!r}",
+            )
+        faults.append(WireFault(w - 1, float(ts), kind))
+        responses.append(resp)
+    return tuple(faults), tuple(responses)
 
 
 def _check_elastic_substeps(src: str, robot: Robot, reference: Any, rate: float, sub: int) -> None:
@@ -320,6 +386,8 @@ def run(
 
     ``overrides`` go to :func:`wdpss_opt.sim.simulate` (e.g. ``sensor=``, ``controller_model=``).
     The run lasts the reference's duration plus two periods (so the end point is sampled).
+    With faults in the file they are injected and a controller without a fault monitor gets
+    one (:meth:`TrackingSetup.fault_monitor`).
     """
     ctrl = (
         make_controller(controller, setup.options.get(controller))
@@ -340,5 +408,9 @@ def run(
         wires=setup.wires,
         progress=progress,
     )
+    if setup.faults:
+        kw["faults"] = list(setup.faults)
+        if getattr(ctrl, "fault_monitor", None) is None:
+            ctrl.fault_monitor = setup.fault_monitor()
     kw.update(overrides)
     return simulate(setup.plant, ctrl, setup.reference, T, **kw)

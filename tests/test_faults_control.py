@@ -1,0 +1,210 @@
+"""Wire faults seen by the controllers: detection from the wire measurements, reconfiguration
+on the remaining wires (hold or safe stop), no false alarm on the shipped fault-free runs, and
+the tracking-file / CLI surface (``docs/tracking.md``, "A wire breaks")."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+
+import numpy as np
+import pytest
+from conftest import PROBLEMS
+
+from wdpss_opt.cli import main
+from wdpss_opt.control import Ramp
+from wdpss_opt.control.faults import (
+    BREAK_GAP,
+    BREAK_PERIODS,
+    STUCK_PERIODS,
+    FaultMonitor,
+    SafeStop,
+)
+from wdpss_opt.control.reference import Shifted
+from wdpss_opt.control.registry import make_controller
+from wdpss_opt.errors import ScenarioError
+from wdpss_opt.model import Robot
+from wdpss_opt.sim import WireFault, simulate
+from wdpss_opt.studies.campaigns import fault_outcomes
+from wdpss_opt.studies.tracking import load_tracking
+
+DT = 1e-3
+T_FAULT = 0.6
+
+
+@pytest.fixture(scope="module")
+def rig9(robot):
+    """The paper rig plus a ninth wire repeating wire 1: without wire 9 it is the paper rig,
+    which holds every attitude of the sweep (so a hold and a safe stop both exist)."""
+    g = dataclasses.replace(robot.geometry, allow_repeated_wires=True).select_wires(
+        [0, 1, 2, 3, 4, 5, 6, 7, 0]
+    )
+    return Robot(dataclasses.replace(g, wire_names=(*g.wire_names[:8], "w9")))
+
+
+@pytest.fixture(scope="module")
+def short_sweep(robot):
+    """-5 .. 5 deg of pitch at the paper's rate, 0.3 s ramps (1.41 s)."""
+    return Ramp(math.radians(-5), math.radians(5), 0.157, 0.3, X0=robot.home)
+
+
+def _run(rig, name, ref, fault, duration, response="auto"):
+    ctrl = make_controller(name, {"margin": 0.5})
+    ctrl.fault_monitor = FaultMonitor(response)
+    res = simulate(rig, ctrl, ref, duration, faults=[fault], clearances=False)
+    return res, fault_outcomes(res, ref)[0]
+
+
+@pytest.mark.parametrize("name", ["ctc", "mpc"])
+def test_break_detected_and_held_on_the_remaining_wires(rig9, short_sweep, name):
+    """Wire 9 breaks mid-sweep: found once its drum has reeled in BREAK_GAP past the joint
+    (the drum under the motor force alone: t = sqrt(2 BREAK_GAP m / tau), the body held),
+    the sweep held on the other 8 wires, tensions in limits; the law on 8 wires converges back
+    to the reference (CTC: e'' + Kv e' + Kp e = 0 at wn = 20 rad/s: 0.3 s later the error is
+    far below the transient's)."""
+    res, out = _run(rig9, name, short_sweep, WireFault(8, T_FAULT, "break"), 0.9)
+    assert out["outcome"] == "held", out
+    k = int(round(T_FAULT / DT))
+    tau9 = res.tau[k, 8]
+    reel = math.sqrt(2 * BREAK_GAP * 5.0 / tau9)  # m_i = 5 kg
+    assert 1e-3 * out["delay_ms"] == pytest.approx(reel + (BREAK_PERIODS - 1) * DT, abs=2.5 * DT)
+    assert out["response"] == "hold"
+    assert np.all(res.tensions[int(T_FAULT / DT) :, 8] == 0.0)
+    assert out["peak_tension"] <= 199.0 + 1e-6
+    err = np.degrees(res.orientation_error())
+    # CTC: exponential at wn = 20 rad/s; the MPC (q, r of the paper file) settles slower
+    assert err[-1] < {"ctc": 0.05, "mpc": 0.25}[name] * err[k:].max()
+
+
+def test_safe_stop_comes_to_rest_where_the_stop_planned(rig9, short_sweep):
+    """Forced safe stop: the reference decelerates over the sweep's ramp (closed form: rest at
+    theta(t_d) + omega(t_d) ramp / 2, that point holdable on 8 wires) and the rig rests there;
+    the stop's peak deceleration is the sweep's own ramp bound 2 omega / ramp."""
+    res, out = _run(rig9, "ctc", short_sweep, WireFault(8, T_FAULT, "break"), 1.1, "safe-stop")
+    assert out["outcome"] == "safe stop", out
+    log = res.fault_log[0]
+    td = log["detected_at"]
+    th, om = short_sweep.sample(td)[0][4], short_sweep.sample(td)[1][4]
+    assert log["stop"]["target"][4] == pytest.approx(th + om * 0.3 / 2, abs=1e-12)
+    assert res.X[-1, 4] == pytest.approx(th + om * 0.3 / 2, abs=1e-4)
+    stop = SafeStop(short_sweep, td, log["stop"]["target"], 0.3, 0.157)
+    tt = np.linspace(td, td + 0.3, 301)
+    X, Xd, Xdd, _ = stop.sample(tt)
+    np.testing.assert_allclose(np.gradient(X[:, 4], tt), Xd[:, 4], atol=2e-5)
+    np.testing.assert_allclose(np.gradient(Xd[:, 4], tt), Xdd[:, 4], atol=3e-3)
+    assert np.abs(Xdd[:, 4]).max() == pytest.approx(2 * om / 0.3, rel=1e-3)
+
+
+def test_stuck_winch_detected_and_its_drum_held(robot):
+    """A stuck winch mid-cruise (CTC on the paper sweep): its drum length is constant from the
+    fault on, the monitor finds it after STUCK_PERIODS periods of a still drum (the first
+    speed sample after the fault already reads 0), and with no holdable attitude on 7 wires
+    the rig is reported lost."""
+    setup = load_tracking(PROBLEMS / "track_paper.toml")
+    ref = Shifted(setup.reference, 5.0)
+    ctrl = make_controller("ctc", setup.options["ctc"])
+    ctrl.fault_monitor = FaultMonitor()
+    res = simulate(robot, ctrl, ref, 0.2, faults=[WireFault(0, 0.1, "stuck")], clearances=False)
+    out = fault_outcomes(res, ref)[0]
+    assert out["kind"] == "stuck"
+    assert out["delay_ms"] == pytest.approx(1e3 * STUCK_PERIODS * DT)
+    assert out["outcome"] == "lost" and "holdable" in out["reason"]
+
+
+def test_break_rule_on_hand_made_measurements_and_paper_pd(robot):
+    """The break rule on measurements written by hand (paper-pd, which cannot drop a wire):
+    tension 0 with the drum 2 mm short of the joint for BREAK_PERIODS periods is a break; the
+    same readings with the drum at the joint (a slack wire) are not."""
+    X = robot.home
+    ref = Ramp(math.radians(-5), math.radians(5), 0.157, 0.3, X0=X)
+    for gap, found in ((2 * BREAK_GAP, True), (0.0, False)):
+        ctrl = make_controller("paper-pd")
+        ctrl.fault_monitor = FaultMonitor()
+        ctrl.reset(robot, ref, DT)
+        lw = robot.call("lengths", X)[0].copy()
+        lw[3] -= gap
+        t = np.full(8, 50.0)
+        t[3] = 0.0
+        for k in range(BREAK_PERIODS):
+            ctrl.step(k * DT, X, np.zeros(6))
+            ctrl.observe_wires((k + 1) * DT, t, lw)
+        assert bool(ctrl.fault_log) is found
+    assert ctrl.fault_monitor.detections == []
+    ctrl = make_controller("paper-pd")
+    ctrl.fault_monitor = FaultMonitor()
+    ctrl.reset(robot, ref, DT)
+    lw[3] -= 2 * BREAK_GAP
+    for k in range(BREAK_PERIODS):
+        ctrl.step(k * DT, X, np.zeros(6))
+        ctrl.observe_wires((k + 1) * DT, t, lw)
+    assert ctrl.fault_log == [
+        {
+            "wire": 4,
+            "kind": "break",
+            "detected_at": BREAK_PERIODS * DT,
+            "response": "none: this controller cannot drop a wire",
+        }
+    ]
+
+
+@pytest.mark.parametrize(
+    ("file", "name", "start", "duration"),
+    [("track_paper.toml", "mpc", 9.95, 0.4), ("track_paper_elastic.toml", "ctc", 0.0, 1.0)],
+)
+def test_no_false_alarm_on_the_fault_free_runs(file, name, start, duration):
+    """Shipped fault-free runs with a monitor: the paper sweep's cruise into its end ramp
+    (MPC), and the elastic file's CTC run, whose wires go slack for a few ms from 0.89 s
+    (a tension near 0 that is not a break): no detection, and the commands are the run's
+    without a monitor, bit for bit."""
+    setup = load_tracking(PROBLEMS / file)
+    ref = Shifted(setup.reference, start) if start else setup.reference
+    kw = dict(clearances=False, wires=setup.wires, substeps=setup.substeps)
+    ctrl = make_controller(name, setup.options[name])
+    ctrl.fault_monitor = FaultMonitor()
+    res = simulate(setup.plant, ctrl, ref, duration, **kw)
+    assert res.fault_log == [] and ctrl.fault_monitor.detections == []
+    if file.endswith("elastic.toml"):
+        assert res.slack_events > 0 and (res.tensions < 0.5).any()
+    plain = simulate(setup.plant, make_controller(name, setup.options[name]), ref, 0.03, **kw)
+    np.testing.assert_array_equal(plain.tau, res.tau[:30])
+
+
+def _track_file(tmp_path, fault: str) -> str:
+    p = tmp_path / "t.toml"
+    p.write_text(
+        f'scenario = "{PROBLEMS / "sweep_paper.toml"}"\ncontrollers = ["ctc"]\n'
+        f"[simulation]\nduration = 0.35\n{fault}"
+    )
+    return str(p)
+
+
+@pytest.mark.parametrize(
+    ("fault", "field", "reason"),
+    [
+        ("[fault]\nwire = 9\ntime_s = 0.1\n", "fault.wire", "out of range"),
+        ("[fault]\nwire = 1\ntime_s = 3.0\n", "fault.time_s", "beyond the run"),
+        ('[fault]\nwire = 1\ntime_s = 0.1\nkind = "frayed"\n', "fault.kind", "must be one of"),
+        ("[fault]\nwire = 1\ntime_s = 0.1\nwhen = 2\n", "fault", "when"),
+        ('[[fault]]\nwire = 1\ntime_s = 0.1\n[[fault]]\nwire = 2\ntime_s = 0.1\nresponse = "x"\n',
+         "fault[1].response", "must be one of"),
+    ],
+)  # fmt: skip
+def test_bad_fault_tables_name_file_field_and_reason(tmp_path, fault, field, reason):
+    path = _track_file(tmp_path, fault)
+    with pytest.raises(ScenarioError) as e:
+        load_tracking(path)
+    msg = str(e.value)
+    assert path in msg and field in msg and reason in msg
+
+
+def test_track_prints_one_line_per_fault(tmp_path, capsys):
+    """`wdpss-opt track` on a file with a break: the fault line and its figures; the shipped
+    file loads with its fault (wire 1 at its worst point, 10.76 s)."""
+    path = _track_file(tmp_path, "[fault]\nwire = 5\ntime_s = 0.3\n")
+    assert main(["track", path, "--controller", "ctc"]) == 0
+    out = capsys.readouterr().out
+    assert "fault: wire 5 break at 0.3 s: lost" in out
+    assert re.search(r"peak tension [\d.]+ N; detection delay \d+ ms", out)
+    setup = load_tracking(PROBLEMS / "track_wire_break.toml")
+    assert setup.faults == (WireFault(0, 10.76, "break"),)

@@ -1,0 +1,284 @@
+"""Wire-fault detection and the reconfiguration that follows (``docs/tracking.md``, "A wire
+breaks"). The controller sees measurements only; it never imports the simulator.
+
+Measurements: the load-cell tension ``t_i`` (N) and the drum-encoder length ``lw_i`` (m) of every
+wire, handed to ``controller.observe_wires(t, tensions, drum_lengths)`` before each step.
+
+Detection (:class:`FaultMonitor`), per wire, with the documented constants below:
+
+* **break**: the measured tension is below :data:`BREAK_TENSION_FRACTION` times the wire's
+  ``tension_min`` while the controller's last planned tension for it exceeds ``tension_min``,
+  *and* the drum has reeled in more than :data:`BREAK_GAP` beyond the wire's geometric length
+  at the measured pose (``l_i(X) - lw_i > BREAK_GAP``), for :data:`BREAK_PERIODS` consecutive
+  control periods. A tension near 0 alone is not a break: a healthy wire can go slack for a
+  few ms (the elastic plant's CTC run does); but a slack wire has ``lw_i >= l_i`` (wire lying
+  slack; an elastic wire under less than 1 N is stretched by less than 0.1 mm), while a broken
+  wire's drum, driven by the motor force alone, reels in past the joint. The delay is the time
+  the drum takes to reel in ``BREAK_GAP`` (about ``sqrt(2 BREAK_GAP m_i / tau_i)``, ~10 ms on
+  the paper rig at 100 N, less when the model falls away from the drum) plus
+  ``BREAK_PERIODS - 1`` periods.
+* **stuck**: the measured drum speed ``(lw_k - lw_{k-1}) / dt`` is below
+  :data:`STUCK_SPEED_FRACTION` times the commanded wire speed (the rate of the wire's length
+  along the reference, ``d l_i(X_ref(t)) / dt``) while that commanded speed exceeds
+  :data:`STUCK_MIN_SPEED`, for :data:`STUCK_PERIODS` consecutive periods. A healthy drum follows
+  its wire to within the tracking error (sub-mm/s); a held one reads 0.
+
+Reconfiguration (:meth:`wdpss_opt.control.base.Controller.observe_wires`): the failed wire's
+tension bounds become [0, 0] in the controller's distribution / QP and its command is no longer
+used; then, by the ``response`` ("auto", "hold" or "safe-stop"):
+
+* **hold**: keep the reference when the 7-wire distribution (inverse dynamics of the reference,
+  :func:`feasible_along`) is feasible at every :data:`CHECK_STEP` s of the rest of it;
+* **safe stop**: otherwise (or when asked) replace the reference by :class:`SafeStop`: decelerate
+  along the reference's motion with the sweep's own raised-cosine ramp (acceleration at most
+  the sweep's), then move rest-to-rest to the nearest attitude along the reference that the
+  remaining wires hold statically with tensions in limits (:func:`holdable`: reduced structure
+  matrix of rank 6 and a feasible distribution), and hold it;
+* when no attitude along the reference is holdable the controller keeps tracking with the
+  reduced distribution (best effort) and records ``"none: no holdable attitude"``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..evaluators import FastFunction
+from ..scenario import ramp_motion
+
+__all__ = [
+    "BREAK_GAP",
+    "BREAK_PERIODS",
+    "BREAK_TENSION_FRACTION",
+    "CHECK_STEP",
+    "RESPONSES",
+    "STUCK_MIN_SPEED",
+    "STUCK_PERIODS",
+    "STUCK_SPEED_FRACTION",
+    "FaultMonitor",
+    "SafeStop",
+    "feasible_along",
+    "holdable",
+    "limits_without",
+]
+
+#: A break: measured tension below this fraction of tension_min ...
+BREAK_TENSION_FRACTION = 0.5
+#: ... and the drum reeled in this far (m) beyond the wire's geometric length ...
+BREAK_GAP = 1e-3
+#: ... for this many consecutive control periods.
+BREAK_PERIODS = 3
+#: A stuck winch: drum speed below this fraction of the commanded wire speed ...
+STUCK_SPEED_FRACTION = 0.1
+#: ... while the commanded wire speed is above this (m/s) ...
+STUCK_MIN_SPEED = 2e-3
+#: ... for this many consecutive control periods.
+STUCK_PERIODS = 20
+#: Spacing (s) of the reference samples checked for a hold and for holdable attitudes.
+CHECK_STEP = 0.05
+#: What a controller does after a detection.
+RESPONSES = ("auto", "hold", "safe-stop")
+
+
+def limits_without(model: Any, failed, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Tension limits (N) tightened by ``margin``, with [0, 0] for the failed wires."""
+    lo = np.asarray(model.tension_min, dtype=float) + margin
+    hi = np.asarray(model.tension_max, dtype=float) - margin
+    for i in failed:
+        lo[i] = hi[i] = 0.0
+    return lo, hi
+
+
+class FaultMonitor:
+    """Break and stuck-winch detection from the wire measurements (see the module docstring).
+
+    ``response``: "auto" (hold when feasible, else a safe stop), "hold" or "safe-stop";
+    ``responses``: per wire (0-based) where it differs. ``detections``: ``(wire 0-based,
+    kind, time s)`` in the order found.
+    """
+
+    def __init__(self, response: str = "auto", responses: dict[int, str] | None = None) -> None:
+        for r in [response, *(responses or {}).values()]:
+            if r not in RESPONSES:
+                raise InputError(f"response: must be one of {', '.join(RESPONSES)}, got {r!r}")
+        self.response = response
+        self.responses = dict(responses or {})
+        self.detections: list[tuple[int, str, float]] = []
+        self._model = None
+
+    def reset(self, model: Any, reference: Any, dt: float) -> None:
+        """Start a run: the controller's model and reference and the control period (s)."""
+        n = model.n_wires
+        self._model, self._ref, self._dt = model, reference, float(dt)
+        self._tmin = np.asarray(model.tension_min, dtype=float)
+        self._lengths = FastFunction(model.functions["lengths"])
+        self._low = np.zeros(n, dtype=int)
+        self._still = np.zeros(n, dtype=int)
+        self._lw_prev: np.ndarray | None = None
+        self.failed = np.zeros(n, dtype=bool)
+        self.detections = []
+
+    def response_for(self, wire: int) -> str:
+        """The response to a fault of ``wire`` (0-based)."""
+        return self.responses.get(int(wire), self.response)
+
+    def follow(self, reference: Any) -> None:
+        """The controller follows a new reference (a safe stop): the commanded wire speeds of
+        the stuck rule are taken along it from now on."""
+        self._ref = reference
+
+    def update(
+        self,
+        t: float,
+        tensions: np.ndarray,
+        drum_lengths: np.ndarray,
+        planned: np.ndarray | None,
+        X: np.ndarray | None,
+    ) -> list[tuple[int, str]]:
+        """One period's measurements (N, m), the controller's last planned tensions (N) and
+        its last measured pose (None before its first step); returns the new detections
+        ``(wire, kind)``."""
+        if self._model is None:
+            raise InputError("FaultMonitor.update called before reset")
+        t_meas = np.asarray(tensions, dtype=float)
+        lw = np.asarray(drum_lengths, dtype=float)
+        new: list[tuple[int, str]] = []
+        if planned is not None and X is not None:
+            low = (t_meas < BREAK_TENSION_FRACTION * self._tmin) & (planned > self._tmin)
+            low &= self._lengths(X)[0] - lw > BREAK_GAP
+            self._low = np.where(low & ~self.failed, self._low + 1, 0)
+            for i in np.nonzero(self._low >= BREAK_PERIODS)[0]:
+                new.append((int(i), "break"))
+        if self._lw_prev is not None:
+            speed = (lw - self._lw_prev) / self._dt
+            cmd = self._commanded_speed(t)
+            still = (np.abs(cmd) > STUCK_MIN_SPEED) & (
+                np.abs(speed) < STUCK_SPEED_FRACTION * np.abs(cmd)
+            )
+            self._still = np.where(still & ~self.failed, self._still + 1, 0)
+            for i in np.nonzero(self._still >= STUCK_PERIODS)[0]:
+                if all(i != j for j, _ in new):
+                    new.append((int(i), "stuck"))
+        self._lw_prev = lw.copy()
+        for i, kind in new:
+            self.failed[i] = True
+            self.detections.append((i, kind, float(t)))
+        return new
+
+    def _commanded_speed(self, t: float) -> np.ndarray:
+        """Rate of the wire lengths along the reference at t (m/s, central difference)."""
+        h = self._dt
+        a = self._lengths(self._ref.sample(max(t - h, 0.0))[0])[0].copy()
+        b = self._lengths(self._ref.sample(t + h)[0])[0]
+        return (b - a) / (t + h - max(t - h, 0.0))
+
+
+# ------------------------------------------------------------------------ feasibility checks
+def feasible_along(
+    model: Any, reference: Any, times: np.ndarray, lo: np.ndarray, hi: np.ndarray, load=None
+) -> np.ndarray:
+    """Per time (K,): can the wires realise the reference there, tensions within [lo, hi] (N)?
+    Inverse dynamics of the reference (controller's model and load), then the distribution
+    (:func:`wdpss_opt.tension.distribute_many`, OSQP)."""
+    from ..tension import distribute_many
+    from .base import law_functions
+
+    times = np.asarray(times, dtype=float)
+    Xr, Xdr, Xddr, _ = reference.sample(times)
+    K = times.size
+    W = np.zeros((K, 6))
+    if load is not None:
+        W = np.array([load(t, x, xd) for t, x, xd in zip(times, Xr, Xdr, strict=True)])
+    fn = law_functions(model)["ref_inverse"].map(K, "serial")
+    w_wires, _, Af = (np.asarray(o.full()) for o in fn(Xr.T, Xdr.T, Xddr.T, W.T))
+    n = model.n_wires
+    A = Af.reshape(6, n, K, order="F").transpose(2, 0, 1)
+    batch = distribute_many(
+        model, Xr, w_ext=-w_wires.T, include_gravity=False, A=A, t_min=lo, t_max=hi
+    )
+    return np.asarray(batch.ok, dtype=bool)
+
+
+def holdable(
+    model: Any, poses: np.ndarray, failed, lo: np.ndarray, hi: np.ndarray, loads=None
+) -> np.ndarray:
+    """Per pose (K, 6): can the wires other than ``failed`` hold it at rest (static: gravity
+    and the load at rest, ``loads`` (K, 6) or None), i.e. the reduced structure matrix has
+    rank 6 and a distribution within [lo, hi] (N) exists?"""
+    from ..tension import distribute_many
+
+    poses = np.atleast_2d(np.asarray(poses, dtype=float))
+    keep = [i for i in range(model.n_wires) if i not in set(failed)]
+    A_fn = FastFunction(model.functions["structure_matrix"])
+    rank = np.array(
+        [
+            np.linalg.matrix_rank(A_fn(X)[0].reshape(6, model.n_wires, order="F")[:, keep]) == 6
+            for X in poses
+        ]
+    )
+    batch = distribute_many(model, poses, w_ext=loads, t_min=lo, t_max=hi)
+    return rank & np.asarray(batch.ok, dtype=bool)
+
+
+# ------------------------------------------------------------------------ the safe stop
+class SafeStop:
+    """A planned stop from a reference: the reference until ``t0``; then a deceleration along
+    its motion with the raised-cosine end ramp of ``ramp`` s (:func:`wdpss_opt.scenario.
+    ramp_motion`: from the rate at t0 to rest, peak acceleration ``2 |rate| / ramp``, travel
+    ``rate ramp / 2``); then a rest-to-rest move to ``target`` (pose, m and rad) at ``rate``
+    (rad/s or m/s, the largest component) with the same ramps; then held until ``duration``.
+    """
+
+    def __init__(
+        self,
+        base: Any,
+        t0: float,
+        target: np.ndarray,
+        ramp: float = 1.0,
+        rate: float = 0.157,
+        duration: float | None = None,
+    ) -> None:
+        if not (ramp > 0 and rate > 0 and math.isfinite(ramp) and math.isfinite(rate)):
+            raise InputError(f"SafeStop: ramp and rate must be positive, got {ramp}, {rate}")
+        self.base, self.t0, self.ramp, self.rate = base, float(t0), float(ramp), float(rate)
+        X0, Xd0, _, _ = base.sample(self.t0)
+        self.X0, self.Xd0 = np.asarray(X0, float), np.asarray(Xd0, float)
+        self.X1 = self.X0 + self.Xd0 * 0.5 * self.ramp  # where the deceleration ends
+        self.target = np.asarray(target, dtype=float)
+        dist = float(np.max(np.abs(self.target - self.X1)))
+        self.move_time = dist / self.rate + self.ramp if dist > 1e-12 else 0.0
+        self.t_rest = self.t0 + self.ramp + self.move_time
+        self.duration = max(float(duration or base.duration), self.t_rest + 0.5)
+
+    def spec(self) -> dict[str, Any]:
+        """What rebuilds it from its base reference (JSON-ready)."""
+        return {
+            "t0": self.t0,
+            "target": [float(v) for v in self.target],
+            "ramp": self.ramp,
+            "rate": self.rate,
+            "duration": self.duration,
+            "t_rest": self.t_rest,
+        }
+
+    def sample(self, t: Any):
+        if np.ndim(t) > 0:
+            outs = [self.sample(float(tt)) for tt in np.asarray(t, dtype=float).ravel()]
+            return tuple(np.array([o[j] for o in outs]) for j in range(3)) + (None,)
+        t = float(t)
+        if t <= self.t0:
+            X, Xd, Xdd, _ = self.base.sample(t)
+            return np.asarray(X, float), np.asarray(Xd, float), np.asarray(Xdd, float), None
+        r = self.ramp
+        tau = t - self.t0
+        if tau <= r:  # the end ramp of a unit-rate profile: rate 1 -> 0 over r seconds
+            ph, phd, phdd = ramp_motion(r + tau, 0.0, r, 2 * r, r)
+            return self.X0 + self.Xd0 * (ph - 0.5 * r), self.Xd0 * phd, self.Xd0 * phdd, None
+        d = self.target - self.X1
+        if self.move_time <= 0.0:
+            return self.X1.copy(), np.zeros(6), np.zeros(6), None
+        ps, psd, psdd = ramp_motion(tau - r, 0.0, 1.0, self.move_time, self.ramp)
+        return self.X1 + d * ps, d * psd, d * psdd, None
