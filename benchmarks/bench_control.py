@@ -1,11 +1,12 @@
 """Per-step controller time and simulation speed of the tracking loop (issue 5 benchmark).
 
 Every controller runs the same closed loop: the paper's sweep on the paper rig at 1 kHz, from
-t = 0.5 s (inside the acceleration ramp) for ``T`` s, with 1 mm attachment errors in the
-controller's model and 0.05 deg / 0.1 mm pose noise, so that no step is a trivial repeat of the
-previous one (warm starts must earn their keep). The time of each ``controller.step`` call is
-measured inside the loop (``SimResult.controller_time``); rows give its median, min and max over
-the steps. Baseline: the paper's PD law (Eq. 7, exact minimum-norm null-space term).
+t = 0.5 s (inside the acceleration ramp) for ``T`` = 3 s (quick run: from 0.1 s for 0.1 s), with
+1 mm attachment errors in the controller's model and 0.05 deg / 0.1 mm pose noise, so that no
+step is a trivial repeat of the previous one (warm starts must earn their keep). The time of
+each ``controller.step`` call is measured inside the loop (``SimResult.controller_time``); rows
+give its median, min and max over the steps. Baseline: the paper's PD law (Eq. 7, exact
+minimum-norm null-space term).
 
 Also: the plant alone (one control period: RK4, 4 substeps, slack checks) and the closed loop's
 real-time factor (simulated seconds per wall second). Aims (issue 5): PD + OSQP <= 100 us per
@@ -41,7 +42,9 @@ def _row(times: np.ndarray) -> dict:
 
 def run(quick: bool = False) -> dict:
     setup = load_tracking(SETUP)
-    T = 0.3 if quick else 3.0
+    # quick (CI: every row runs and fills): 100 timed steps from t = 0.1 s, still in the ramp
+    T = 0.1 if quick else 3.0
+    t_start = 0.1 if quick else 0.5
     cases = {
         "paper PD (Eq. 7, exact v)": ("paper-pd", {}),
         "PD + OSQP (TensionSolver)": ("pd-qp", {}),
@@ -52,7 +55,6 @@ def run(quick: bool = False) -> dict:
         "MPC H=40": ("mpc", {"horizon": 40}),
     }
     rows, extra = {}, {"reset_s": {}, "max_error_deg": {}, "degraded_steps": {}}
-    t_start = 0.5
     for label, (name, opts) in cases.items():
         ctrl = make_controller(name, {**setup.options.get(name, {}), **opts})
         t0 = time.perf_counter()

@@ -122,7 +122,7 @@ def _accuracy(sc, grid) -> dict:
 
 def run(quick: bool = False) -> dict:
     sc = _scenario(quick)
-    K = 30 if quick else 100
+    K = 30 if quick else 100  # quick: 30 (20 take twice the IPOPT iterations, and longer)
     failures: dict[str, str] = {}
     cases = {
         "MX map, CasADi AD": _case(sc, K, derivatives="casadi"),
@@ -148,8 +148,9 @@ def run(quick: bool = False) -> dict:
             failures[ROCKIT] = ROCKIT_MISSING
         else:
             peer = rockit_case(sc, K)
-    grid = (20, 40) if quick else (40, 80, 160)  # below 40 the 0.05 deg band is hard to meet
-    scale_cases = [_case(sc, k) for k in grid]
+    grid = (30, 40) if quick else (40, 80, 160)  # below 40 the 0.05 deg band is hard to meet
+    # a grid point equal to K is the "custom sparse derivatives" case itself: not solved twice
+    scale_cases = [cases["custom sparse derivatives"] if k == K else _case(sc, k) for k in grid]
     scaling = {
         "solve time vs intervals": {
             "x": list(grid),

@@ -147,8 +147,7 @@ def _osqp_stats(solver: TensionSolver, A, w) -> tuple[float, float]:
     return it / A.shape[0], rt / A.shape[0] * 1e6
 
 
-def _scaling(robot, A, w, P, repeats: int) -> dict:
-    sizes = [10, 100, 1000, 10_000]
+def _scaling(robot, A, w, P, repeats: int, sizes: list[int]) -> dict:
     ys: dict[str, list[float]] = {"polygon, batched": [], "OSQP warm": []}
     for k in sizes:
         args = (robot, P[:k], w[:k])
@@ -169,8 +168,9 @@ def run(quick: bool = False) -> dict:
     """Time every method; rows in us per pose (median, min, max over repeats)."""
     robot = Robot.from_file(GEOMETRY)
     N = 500 if quick else 10_000  # quick: the CI check that every row runs
-    repeats = 3 if quick else 5
-    P = sweep(robot, max(N, 10_000))
+    repeats = 2 if quick else 5
+    sizes = [10, 100, N] if quick else [10, 100, 1000, 10_000]  # the scaling plot's batches
+    P = sweep(robot, max(N, sizes[-1]))
     A_all, wg = pose_data(robot, P)
     w_all = wg + loads.aero_wrench(P, 28.8)  # total wrench to balance (include_gravity=False)
     A, w, Pn = A_all[:N], w_all[:N], P[:N]
@@ -284,7 +284,7 @@ def run(quick: bool = False) -> dict:
                 "met": bool(m[WARM] <= 40.0),
             },
         },
-        "scaling": {"cost vs poses": _scaling(robot, A_all, w_all, P, repeats)},
+        "scaling": {"cost vs poses": _scaling(robot, A_all, w_all, P, repeats, sizes)},
         "extra": {
             "poses": N,
             "feasible_poses": int(ok.sum()),

@@ -33,8 +33,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
 
 
-#: Seconds simulated per run in the quick form (CI): every part runs, nothing is long.
-QUICK_DURATION = 0.3
+#: Seconds simulated per run in the quick form (CI): every part runs, nothing is long (150
+#: control periods at 1 kHz: past the MPC's 20-step horizon; an MPC run's cost is then mostly its
+#: reset, which linearises along the whole reference).
+QUICK_DURATION = 0.15
 
 
 def _table_runs(path: Path, out: Path, tag: str, results: dict[str, Any], quick: bool) -> None:

@@ -27,6 +27,7 @@ def test_notebook_has_no_outputs_in_git(path):
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv("WDPSS_QUICK", "1")  # a notebook's short form (says so in its text)
     nb = nbformat.read(path, as_version=4)
     t0 = time.perf_counter()
     NotebookClient(
