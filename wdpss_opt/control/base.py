@@ -152,8 +152,20 @@ class Controller:
         #: the tensions (N) the last step planned, for the monitor (set with a monitor only)
         self.planned_tensions: np.ndarray | None = None
         self._last_X: np.ndarray | None = None  # the last measured pose (for the monitor)
+        self.until: float | None = None  # the run's last time, s (see reset)
 
-    def reset(self, model: Robot, reference: Any, dt: float, load: Any = None) -> None:
+    def reset(
+        self,
+        model: Robot,
+        reference: Any,
+        dt: float,
+        load: Any = None,
+        until: float | None = None,
+    ) -> None:
+        """Start a run on ``model`` along ``reference`` at period ``dt`` (s). ``until`` (s):
+        the run's last time when the caller knows it (the simulator passes it), so that
+        controllers that precompute along the reference (the MPC's linearisation) stop
+        there; None: the whole reference."""
         if not isinstance(model, Robot):
             raise InputError(f"{self.name}.reset: model must be a Robot, got {type(model)}")
         if not (dt > 0 and math.isfinite(dt)):
@@ -163,7 +175,10 @@ class Controller:
             raise InputError(
                 f"{self.name}.reset: error_limit must be (m, rad) > 0, got {self.error_limit!r}"
             )
+        if until is not None and not (until > 0 and math.isfinite(until)):
+            raise InputError(f"{self.name}.reset: until must be positive (s), got {until!r}")
         self.model, self.reference, self.dt = model, reference, float(dt)
+        self.until = None if until is None else float(until)
         self.load = as_load(load)
         self.set_status(ControllerStatus.OK)
         self.failed, self.fault_log, self.planned_tensions = set(), [], None

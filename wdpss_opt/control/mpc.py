@@ -497,7 +497,13 @@ class MPC(Controller):
         self.n = m.n_wires
         self._lo = np.asarray(m.tension_min, float) + self.margin
         self._hi = np.asarray(m.tension_max, float) - self.margin
-        K = int(np.ceil(self.reference.duration / dt)) + H + 2
+        # the reference up to the run's end (the simulator says when), plus a horizon
+        T = (
+            self.reference.duration
+            if self.until is None
+            else min(self.reference.duration, self.until)
+        )
+        K = int(np.ceil(T / dt)) + H + 2
         self._fns = _functions(m, self.attitude)
         self._linearise(K)
         self._build_qp()

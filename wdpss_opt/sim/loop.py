@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from typing import Any
@@ -177,7 +178,10 @@ def simulate(
     model = plant if controller_model is None else controller_model
     load = as_load(load)
     ctrl_load = load if controller_load is None else as_load(controller_load)
-    controller.reset(model, reference, dt, load=ctrl_load)
+    if "until" in inspect.signature(controller.reset).parameters:  # the run's end, if it asks
+        controller.reset(model, reference, dt, load=ctrl_load, until=T)
+    else:
+        controller.reset(model, reference, dt, load=ctrl_load)
     Xr0, Xdr0, _, _ = reference.sample(0.0)
     X_start = Xr0 if X0 is None else X0
     Xd_start = Xdr0 if Xd0 is None and X0 is None else Xd0
