@@ -271,6 +271,13 @@ def _check_workspace_fault_tolerant(out: str, work: Path) -> None:
     assert out.count("survives 0 of 8 breaks") == 6, out
 
 
+def _check_wire_break(out: str, work: Path) -> None:
+    """README: wire 1 breaks at 10.76 s, detected within 9 ms, and the paper rig is lost."""
+    assert "fault: wire 1 break at 10.76 s: lost" in out, out
+    assert _number(r"detection delay (\d+) ms", out) <= 9, out
+    assert "no holdable attitude" in out, out
+
+
 def _check_modes(out: str, work: Path) -> None:
     """README: the rig's lowest mode 32.4 Hz at home, the sting's 15.1 Hz."""
     rig, sting = re.search(r"lowest frequency \(Hz\)\s+([\d.]+)\s+([\d.]+)", out).groups()
@@ -301,6 +308,7 @@ CHECKS = {
     "wdpss-opt track problems/track_paper.toml --controller all": _check_table1,
     "wdpss-opt track problems/track_paper_robust.toml --controller mpc --plot mpc.png "
     "--out mpc.npz": _check_track_robust,
+    "wdpss-opt track problems/track_wire_break.toml --controller ctc": _check_wire_break,
     "wdpss-opt codegen problems/wdpss8_paper.toml -o build/wdpss8 --build": _check_codegen,
     'echo "0 0 1 0 0 0  0 0 0 0 0 0" | build/wdpss8/example': _check_example,
     "wdpss-opt view problems/wdpss8_paper.toml --attitude 0 45 0 --out rig.png": _check_view,
