@@ -52,6 +52,7 @@ from ..rotations import euler_rate_map_np, rot_zyx_np
 from .events import SlackEvent
 from .faults import WireFault, elastic_fault_period_function
 from .plant import BodyState
+from .rk4 import rk4_so3_step
 
 __all__ = [
     "H_OMEGA",
@@ -93,14 +94,7 @@ def _build_period(robot: Robot, n_sub: int, h: float, locked: bool) -> ca.Functi
             return em.rhs_locked(xx, w_ext, c)[0]
         return em.rhs(xx, tau, w_ext, c)[0]
 
-    k1 = f(x)
-    k2 = f(x + 0.5 * h * k1)
-    k3 = f(x + 0.5 * h * k2)
-    k4 = f(x + h * k3)
-    xn = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    Rm = ca.reshape(xn[3:12], 3, 3)
-    Rm = 0.5 * ca.mtimes(Rm, 3 * ca.DM.eye(3) - ca.mtimes(Rm.T, Rm))
-    xn = ca.vertcat(xn[0:3], ca.reshape(Rm, 9, 1), xn[12:])
+    xn = rk4_so3_step(f, x, h)
     sub = ca.Function("elastic_substep", [x, tau, w_ext, c], [xn])
     t0, g0, _, _ = em.forces(x, c)
     ts, gs, xs = [t0], [g0], []

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import Robot
+from .rk4 import rk4_so3_step
 
 __all__ = ["FAULT_KINDS", "WireFault", "check_faults", "fault_period_functions"]
 
@@ -150,17 +151,6 @@ def fault_period_functions(robot: Robot, n_sub: int, h: float) -> tuple[ca.Funct
     return robot.derived(key, lambda: _build_fault_period(robot, int(n_sub), float(h)))
 
 
-def _rk4_step(f, x, h):
-    k1 = f(x)
-    k2 = f(x + 0.5 * h * k1)
-    k3 = f(x + 0.5 * h * k2)
-    k4 = f(x + h * k3)
-    xn = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    Rm = ca.reshape(xn[3:12], 3, 3)
-    Rm = 0.5 * ca.mtimes(Rm, 3 * ca.DM.eye(3) - ca.mtimes(Rm.T, Rm))
-    return ca.vertcat(xn[0:3], ca.reshape(Rm, 9, 1), xn[12:])
-
-
 def _build_fault_period(robot: Robot, n_sub: int, h: float) -> tuple[ca.Function, ca.Function]:
     tm = robot.twist
     n = tm.n
@@ -169,7 +159,7 @@ def _build_fault_period(robot: Robot, n_sub: int, h: float) -> tuple[ca.Function
     tau, w_ext = ca.SX.sym("tau", n), ca.SX.sym("w_ext", 6)
     s, k = ca.SX.sym("s", n), ca.SX.sym("k", n)
     t0 = rhs(x, tau, w_ext, s, k)[1]
-    xn = _rk4_step(lambda xx: rhs(xx, tau, w_ext, s, k)[0], x, h)
+    xn = rk4_so3_step(lambda xx: rhs(xx, tau, w_ext, s, k)[0], x, h)
     gap = xn[18 : 18 + n] - robot.functions["lengths_and_structure_R"](xn[0:3], xn[3:12])[0]
     names = (["x", "tau", "w_ext", "s", "k"], ["x_next", "t_start", "gap_end"])
     sub = ca.Function("plant_fault_substep", [x, tau, w_ext, s, k], [xn, t0, gap], *names)
@@ -226,7 +216,9 @@ def _build_elastic_fault(robot: Robot, n_sub: int, h: float) -> ca.Function:
     t0, g0, _ = forces(x)
     ts, gs, xs = [t0], [g0], []
     xk = x
-    sub = ca.Function("elastic_fault_substep", [x, tau, w_ext, c, alive, k], [_rk4_step(f, x, h)])
+    sub = ca.Function(
+        "elastic_fault_substep", [x, tau, w_ext, c, alive, k], [rk4_so3_step(f, x, h)]
+    )
     for _ in range(n_sub):
         xk = sub(xk, tau, w_ext, c, alive, k)
         tk, gk, _ = forces(xk)

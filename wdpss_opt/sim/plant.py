@@ -38,6 +38,7 @@ from ..model import Robot
 from ..rotations import euler_rate_map_np, euler_zyx_from_matrix, rot_zyx_np
 from .events import SlackEvent, resolve, retension
 from .faults import WireFault, fault_dynamics, fault_period_functions
+from .rk4 import rk4_so3_step
 
 __all__ = ["Plant", "period_functions"]
 
@@ -62,13 +63,7 @@ def _build_period(robot: Robot, n_sub: int, h: float) -> tuple[ca.Function, ca.F
     x = ca.SX.sym("x", tm.nx)
     tau, w_ext, s = ca.SX.sym("tau", tm.n), ca.SX.sym("w_ext", 6), ca.SX.sym("s", tm.n)
     k1, t0, _ = tm.rhs(x, tau, w_ext, s)
-    k2, _, _ = tm.rhs(x + 0.5 * h * k1, tau, w_ext, s)
-    k3, _, _ = tm.rhs(x + 0.5 * h * k2, tau, w_ext, s)
-    k4, _, _ = tm.rhs(x + h * k3, tau, w_ext, s)
-    xn = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    Rm = ca.reshape(xn[3:12], 3, 3)
-    Rm = 0.5 * ca.mtimes(Rm, 3 * ca.DM.eye(3) - ca.mtimes(Rm.T, Rm))
-    xn = ca.vertcat(xn[0:3], ca.reshape(Rm, 9, 1), xn[12:])
+    xn = rk4_so3_step(lambda xx: tm.rhs(xx, tau, w_ext, s)[0], x, h, k1)
     l_end = robot.functions["lengths_and_structure_R"](xn[0:3], xn[3:12])[0]
     gap = xn[18 : 18 + tm.n] - l_end
     sub = ca.Function(
