@@ -451,6 +451,23 @@ def inverse_twist(robot: Robot) -> FastFunction:
     return FastFunction(robot.twist.inverse)
 
 
+def reference_inverse_many(
+    model: Robot, times: np.ndarray, Xr: np.ndarray, Xdr: np.ndarray, Xddr: np.ndarray, load=None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse dynamics of a reference sampled at K times, one mapped call (``ref_inverse`` of
+    :func:`law_functions`): the wire wrench the wires must supply (K, 6, N and N m), the actuator
+    inertia/damping forces ``f_act`` (n, K, N) and the structure matrices A (K, 6, n); ``load``
+    ``load(t, X, Xd)`` the controller's external wrench (None: none)."""
+    K = times.size
+    W = np.zeros((K, 6))
+    if load is not None:
+        W = np.array([load(t, x, xd) for t, x, xd in zip(times, Xr, Xdr, strict=True)])
+    fn = law_functions(model)["ref_inverse"].map(K, "serial")
+    w_wires, f_act, Af = (np.asarray(o.full()) for o in fn(Xr.T, Xdr.T, Xddr.T, W.T))
+    A = Af.reshape(6, model.n_wires, K, order="F").transpose(2, 0, 1)  # horzcat'ed -> (K, 6, n)
+    return w_wires.T, f_act, A
+
+
 def law_functions(robot: Robot) -> dict[str, ca.Function]:
     """CasADi Functions shared by the SO(3) controllers, built once per robot.
 

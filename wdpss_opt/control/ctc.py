@@ -33,6 +33,7 @@ from .base import (
     gain_matrix,
     inverse_twist,
     law_functions,
+    reference_inverse_many,
     twist_reference,
 )
 
@@ -133,14 +134,7 @@ def reference_actuation_many(
     Xr, Xdr, Xddr, tau = reference.sample(times)
     if tau is not None:
         return np.asarray(tau, dtype=float), np.ones(times.size, dtype=bool)
-    K = times.size
-    W = np.zeros((K, 6))
-    if load is not None:
-        W = np.array([load(t, x, xd) for t, x, xd in zip(times, Xr, Xdr, strict=True)])
-    fn = law_functions(model)["ref_inverse"].map(K, "serial")
-    w_wires, f_act, Af = (np.asarray(o.full()) for o in fn(Xr.T, Xdr.T, Xddr.T, W.T))
-    n = model.n_wires
-    A = Af.reshape(6, n, K, order="F").transpose(2, 0, 1)  # horzcat'ed blocks -> (K, 6, n)
+    w_wires, f_act, A = reference_inverse_many(model, times, Xr, Xdr, Xddr, load)
     t_min = np.asarray(model.tension_min) + margin
     t_max = np.asarray(model.tension_max) - margin
     solver = default_solver(model)
@@ -151,7 +145,7 @@ def reference_actuation_many(
     batch = distribute_many(
         model,
         Xr,
-        w_ext=-w_wires.T,
+        w_ext=-w_wires,
         include_gravity=False,
         A=A,
         solver=solver,

@@ -184,20 +184,13 @@ def feasible_along(
     Inverse dynamics of the reference (controller's model and load), then the distribution
     (:func:`wdpss_opt.tension.distribute_many`, OSQP)."""
     from ..tension import distribute_many
-    from .base import law_functions
+    from .base import reference_inverse_many
 
     times = np.asarray(times, dtype=float)
     Xr, Xdr, Xddr, _ = reference.sample(times)
-    K = times.size
-    W = np.zeros((K, 6))
-    if load is not None:
-        W = np.array([load(t, x, xd) for t, x, xd in zip(times, Xr, Xdr, strict=True)])
-    fn = law_functions(model)["ref_inverse"].map(K, "serial")
-    w_wires, _, Af = (np.asarray(o.full()) for o in fn(Xr.T, Xdr.T, Xddr.T, W.T))
-    n = model.n_wires
-    A = Af.reshape(6, n, K, order="F").transpose(2, 0, 1)
+    w_wires, _, A = reference_inverse_many(model, times, Xr, Xdr, Xddr, load)
     batch = distribute_many(
-        model, Xr, w_ext=-w_wires.T, include_gravity=False, A=A, t_min=lo, t_max=hi
+        model, Xr, w_ext=-w_wires, include_gravity=False, A=A, t_min=lo, t_max=hi
     )
     return np.asarray(batch.ok, dtype=bool)
 
