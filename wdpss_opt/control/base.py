@@ -188,6 +188,12 @@ class Controller:
             self.fault_monitor.reset(model, reference, self.dt)
 
     # ------------------------------------------------------------------ wire faults
+    @property
+    def wants_wire_measurements(self) -> bool:
+        """Whether :meth:`observe_wires` uses the measurements (only with a fault monitor): the
+        simulator skips measuring the wires for a controller that does not."""
+        return self.fault_monitor is not None
+
     def observe_wires(self, t: float, tensions: np.ndarray, drum_lengths: np.ndarray) -> None:
         """The wire measurements before a step: load-cell tensions (N) and drum-encoder
         lengths (m). With a :attr:`fault_monitor`, a detected fault reconfigures the

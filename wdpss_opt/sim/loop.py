@@ -156,10 +156,11 @@ def simulate(
             breaks").
 
     Wire measurements: a controller with a method ``observe_wires(t, tensions,
-    drum_lengths)`` gets, before each ``step`` from the second period on, the load-cell
-    tensions (N) at the period boundary under the previous command and the drum-encoder
-    lengths (m), through the sensor model (:meth:`~wdpss_opt.sim.sensor.Sensor.measure_wires`).
-    Controllers without it are not affected.
+    drum_lengths)`` (unless its ``wants_wire_measurements`` is False) gets, before each
+    ``step`` from the second period on, the load-cell tensions (N) at the period boundary under
+    the previous command and the drum-encoder lengths (m), through the sensor model
+    (:meth:`~wdpss_opt.sim.sensor.Sensor.measure_wires`). Controllers without it are not
+    affected.
 
     Raises :class:`InputError` for a run that cannot be computed (:func:`check_run`).
     """
@@ -222,7 +223,8 @@ def simulate(
             f = fault_list.pop(0)
             pl.apply_fault(f)
             applied.append({"wire": f.wire + 1, "kind": f.kind, "time": t, "requested": f.time})
-        if observe is not None and tau_prev is not None:
+        wants = observe is not None and getattr(controller, "wants_wire_measurements", True)
+        if wants and tau_prev is not None:
             tw = (
                 pl.tensions_now()
                 if isinstance(pl, ElasticPlant)
