@@ -8,7 +8,6 @@ independently (closed-form durations and step counts, the wire-rate function of 
 
 from __future__ import annotations
 
-import copy
 import math
 import tomllib
 from pathlib import Path
@@ -19,7 +18,7 @@ import pytest
 from wdpss_opt.errors import InfeasibleError, InputError, ScenarioError, WdpssError
 from wdpss_opt.planning import diagnose, plan
 from wdpss_opt.planning import planner as planner_module
-from wdpss_opt.scenario import scenario_from_dict
+from wdpss_opt.scenario import scenario_from_dict, with_overrides
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 PAPER = tomllib.loads((PROBLEMS / "sweep_paper.toml").read_text())
@@ -47,17 +46,7 @@ def robots():
 
 def _data(**edits) -> dict:
     """The paper sweep with dotted-key edits (None removes a key)."""
-    data = copy.deepcopy(PAPER)
-    for key, value in edits.items():
-        *path, last = key.split(".")
-        node = data
-        for p in path:
-            node = node.setdefault(p, {})
-        if value is None:
-            node.pop(last, None)
-        else:
-            node[last] = value
-    return data
+    return with_overrides(PAPER, edits)
 
 
 def _plan(robots, **edits):

@@ -346,6 +346,22 @@ class SolverOptions:
     max_time: float = MAX_TIME_DEFAULT
 
 
+def with_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A deep copy of a scenario's TOML ``data`` with dotted keys replaced, e.g.
+    ``{"sweep.rate": 0.2}`` (a value of None removes the key); not validated."""
+    data = copy.deepcopy(data)
+    for key, value in overrides.items():
+        *path, last = key.split(".")
+        node = data
+        for p in path:
+            node = node.setdefault(p, {})
+        if value is None:
+            node.pop(last, None)
+        else:
+            node[last] = value
+    return data
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scenario:
     """A loaded scenario (see the module docstring for the stable attributes)."""
@@ -369,16 +385,7 @@ class Scenario:
 
     def replace(self, overrides: dict[str, Any]) -> Scenario:
         """A new scenario with dotted keys replaced, e.g. ``{"sweep.rate": 0.2}`` (validated)."""
-        data = copy.deepcopy(self.data)
-        for key, value in overrides.items():
-            *path, last = key.split(".")
-            node = data
-            for p in path:
-                node = node.setdefault(p, {})
-            if value is None:
-                node.pop(last, None)
-            else:
-                node[last] = value
+        data = with_overrides(self.data, overrides)
         robots = {str(self.geometry_path): self.robot}  # same file: the same Robot
         return scenario_from_dict(data, self.source, self.base_dir, robots=robots)
 
