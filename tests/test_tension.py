@@ -782,3 +782,45 @@ def test_osqp_settings_osqp_rejects_are_named(robot, settings, field, why):
     ok = T.TensionSolver(robot, osqp_settings={"eps_abs": 1e-7}).solve(robot.home)
     exact = T.TensionSolver(robot, solver="polygon").solve(robot.home)
     assert ok.ok and np.abs(ok.tensions - exact.tensions).max() < 1e-6
+
+
+def test_osqp_instances_never_probe_other_algebras(robot, monkeypatch):
+    """Every OSQP the package makes names the builtin algebra: ``osqp.OSQP()`` without it imports
+    the CUDA and MKL modules on each call to see whether they exist (0.65 ms a time). With the
+    probe made to fail, the tension solver (set up anew after an infeasible pose), the
+    controllers' distributor and the MPC's QP recorder still work, and give the same tensions
+    as the polygon solver (an independent method) to 1e-5 N."""
+    import osqp.interface as oi
+
+    from wdpss_opt.codegen.mpc_qp import QPRecorder
+    from wdpss_opt.control.base import Distributor
+
+    real = oi.algebra_available
+
+    def no_probe(algebra):
+        if algebra != "builtin":
+            raise AssertionError(f"probed algebra {algebra!r}")
+        return real(algebra)
+
+    monkeypatch.setattr(oi, "algebra_available", no_probe)
+    monkeypatch.setattr(oi, "default_algebra", lambda: no_probe("default"))
+    rng = np.random.default_rng(5)
+    P = _random_poses(robot, rng, 20, ang_deg=30.0, pos=0.05)
+    solver = T.TensionSolver(robot)
+    poly = T.TensionSolver(robot, solver="polygon")
+    far = robot.home.copy()
+    far[3:] = np.deg2rad([0.0, 89.0, 0.0])
+    for k, X in enumerate(P):
+        if k == 10:  # an infeasible pose drops the instance: the next solve sets OSQP up anew
+            assert solver.solve(far, w_ext=np.r_[0, 0, 5e3, 0, 0, 0]).status != T.Status.SOLVED
+        r, q = solver.solve(X), poly.solve(X)
+        if q.status == T.Status.SOLVED:
+            assert r.status == T.Status.SOLVED
+            assert np.abs(r.tensions - q.tensions).max() < 1e-5
+    dist = Distributor(robot, margin=0.0, backend="osqp")
+    X = P[0]
+    A = np.asarray(robot.structure_matrix(X))
+    w = -np.asarray(robot.gravity_wrench(X)).ravel()
+    t, ok, _ = dist.solve(X, w, A)
+    assert ok and np.abs(A @ t - w).max() < 1e-6
+    assert QPRecorder()().inner.algebra == "builtin"

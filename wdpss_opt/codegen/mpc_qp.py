@@ -46,6 +46,7 @@ from ..control.reference import SetPoint
 from ..errors import InputError
 from ..geometry import Geometry
 from ..model import Robot
+from ..tension.osqp_backend import new_osqp
 from .common import CodegenError, as_robot, geometry_digest, template, write_files
 from .ctext import comment_safe
 
@@ -96,7 +97,8 @@ class QPRecorder:
     """A solver factory that records what its solver is given: ``MPC(..., solver_factory=rec)``.
 
     Each call (the MPC makes one solver per ``reset``) returns a :class:`RecordingSolver` around
-    a new ``factory()`` instance (default ``osqp.OSQP``) and starts a new record: ``setup`` (the
+    a new ``factory()`` instance (default
+    :func:`~wdpss_opt.tension.osqp_backend.new_osqp`) and starts a new record: ``setup`` (the
     QP and settings the solver was set up with, a :class:`QPData`), then one :class:`QPSolve`
     per ``solve`` in ``solves``. It is an explicit dependency of the one MPC it is given to:
     nothing else is affected. One recorder records one solver at a time; a call made through a
@@ -104,7 +106,7 @@ class QPRecorder:
     """
 
     def __init__(self, factory: Callable[[], Any] | None = None) -> None:
-        self.factory = osqp.OSQP if factory is None else factory
+        self.factory = new_osqp if factory is None else factory
         self.setup: QPData | None = None
         self.solves: list[QPSolve] = []
         self._owner: RecordingSolver | None = None
@@ -325,7 +327,7 @@ def check_horizon(horizon: Any, rate: Any = 1000.0) -> None:
 
 def _osqp_sources(qp: QPData, settings: dict[str, Any]) -> dict[str, str]:
     """OSQP's generated C (relative path -> text), generation time removed."""
-    solver = osqp.OSQP()
+    solver = new_osqp()
     try:
         solver.setup(qp.P, qp.q, qp.A, _clip(qp.l), _clip(qp.u), **settings)
     except (ValueError, TypeError, osqp.OSQPException) as exc:
@@ -560,7 +562,7 @@ def replay_python(
     settings (overridden by ``settings``), then per solve the same updates (vectors, then the
     flagged matrices; both for a bare QPData), the warm start and ``solve``. Returns
     (x, y, status_val, iterations), one row per solve."""
-    solver = osqp.OSQP()
+    solver = new_osqp()
     solver.setup(qp.P, qp.q, qp.A, qp.l, qp.u, **{**qp.settings, **(settings or {})})
     xs, ys, st, it = [], [], [], []
     for s in solves:

@@ -392,7 +392,7 @@ class Distributor:
         self.backend = backend
 
     def _setup_osqp(self, n: int) -> None:
-        import osqp
+        from ..tension.osqp_backend import new_osqp
 
         P = sp.eye(n, format="csc")
         A = sp.vstack([sp.csc_matrix(np.ones((6, n))), sp.eye(n)], format="csc")
@@ -401,7 +401,7 @@ class Distributor:
         self._Ax = A.data.copy()
         self._l = np.r_[np.zeros(6), self.lo]
         self._u = np.r_[np.zeros(6), self.hi]
-        self._osqp = osqp.OSQP()
+        self._osqp = new_osqp()
         self._osqp.setup(
             P,
             -self.t_ref,

@@ -21,6 +21,23 @@ from .backend import Attempt, Backend, Outcome
 from .check import kkt_system
 from .problem import Spec
 
+ALGEBRA = "builtin"
+"""OSQP's linear-algebra backend used everywhere in the package (QDLDL, the one OSQP's code
+generation writes, so Python and generated C iterate alike)."""
+
+
+def new_osqp():
+    """A new ``osqp.OSQP`` instance on :data:`ALGEBRA`.
+
+    Named explicitly because ``osqp.OSQP()`` without it probes for the CUDA and MKL algebras by
+    importing their modules every time (a failed import is not cached: 0.65 ms per instance
+    here, against 12 us), and its answer would depend on which OSQP extras are installed.
+    """
+    import osqp
+
+    return osqp.OSQP(algebra=ALGEBRA)
+
+
 DEFAULT_SETTINGS = {
     "verbose": False,
     "polishing": True,
@@ -102,7 +119,7 @@ class OsqpBackend(Backend):
 
         n = self.spec.n
         C = sp.csc_matrix((self._Ax.copy(), *self._pattern), shape=(6 + n, n))
-        self._osqp = osqp.OSQP()
+        self._osqp = new_osqp()
         self._osqp.setup(self._P, self.spec.q, C, self._l.copy(), self._u.copy(), **self.settings)
         ext = getattr(self._osqp, "_solver", None)
         ok = all(hasattr(ext, k) for k in ("update_data_vec", "update_data_mat", "solution"))
@@ -170,11 +187,10 @@ class OsqpBackend(Backend):
 def check_setting(key: str, value) -> None:
     """Raise :class:`~wdpss_opt.errors.SolverError` naming ``osqp_settings.<key>`` when OSQP
     rejects the setting (unknown name, wrong type, invalid value), probed on a 1-variable QP."""
-    import osqp
     import scipy.sparse as sp
 
     try:
-        probe = osqp.OSQP()
+        probe = new_osqp()
         probe.setup(
             sp.csc_matrix([[1.0]]), np.zeros(1), sp.csc_matrix([[1.0]]), -np.ones(1), np.ones(1),
             verbose=False, **{key: value},
