@@ -102,3 +102,32 @@ def test_view_bad_arguments_are_one_line_errors(argv, capsys):
     assert main(["view", str(PAPER), *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1
+
+
+def test_a_command_imports_only_its_own_module():
+    """``wdpss-opt plan --help`` registers the plan command alone: the controllers, the code
+    generator and the other commands' modules are not imported (they cost about a second on
+    every call); ``wdpss-opt --help`` and a mistyped command still list every command."""
+    probe = (
+        "import sys; from wdpss_opt.cli import build_parser, _COMMANDS; "
+        "p = build_parser(['plan', '--help']); "
+        "print(sorted(m for m in sys.modules if m.startswith('wdpss_opt.')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True
+    ).stdout
+    loaded = eval(out)  # noqa: S307 - our own printed list
+    assert "wdpss_opt.commands.plan" in loaded
+    for heavy in ("wdpss_opt.control.mpc", "wdpss_opt.codegen", "wdpss_opt.commands.track"):
+        assert heavy not in loaded, (heavy, loaded)
+    from wdpss_opt.cli import _COMMANDS, build_parser
+
+    for argv in (None, ["--help"], ["plam", "x"]):
+        parser = build_parser(argv)
+        sub = next(a for a in parser._actions if a.dest == "command")
+        assert list(sub.choices) == list(_COMMANDS)
+    proc = subprocess.run(
+        [sys.executable, "-m", "wdpss_opt.cli", "plam", "x"], capture_output=True, text=True
+    )
+    assert proc.returncode == 2 and "invalid choice: 'plam'" in proc.stderr
+    assert all(f"'{c}'" in proc.stderr for c in _COMMANDS)

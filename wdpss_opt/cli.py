@@ -18,13 +18,26 @@ from .errors import WdpssError
 _COMMANDS = ("info", "view", "modes", "workspace", "plan", "track", "identify", "codegen", "bench")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _named_command(argv: list[str] | None) -> str | None:
+    """The sub-command ``argv`` names first (None: none, an option first, or not a command)."""
+    if argv and argv[0] in _COMMANDS:
+        return argv[0]
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``argv`` naming a sub-command, only that command's module is imported
+    and registered (each module imports what its command needs: the solvers, the controllers,
+    the code generator; importing all of them costs about a second on every call). Without
+    one (``--help``, a typo) every command is registered, so the listing and the error name
+    them all."""
     parser = argparse.ArgumentParser(
         prog="wdpss-opt",
         description="Model, plan and control wire-driven parallel support systems (WDPSS).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in _COMMANDS:
+    named = _named_command(argv)
+    for name in _COMMANDS if named is None else (named,):
         module = f"wdpss_opt.commands.{name}"
         if importlib.util.find_spec(module) is not None:
             importlib.import_module(module).register(sub)
@@ -32,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
