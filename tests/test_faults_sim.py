@@ -108,3 +108,76 @@ def test_faults_are_checked_and_recorded(robot, tmp_path):
     assert np.all(res.tensions[11:, 1] == 0.0) and np.all(res.tensions[:11, 1] > 1.0)
     back = sim.SimResult.load_npz(res.save_npz(tmp_path / "f.npz"))
     assert back.faults == res.faults
+
+
+def _elastic_pair(robot, keep, c, dt=1e-3, substeps=8):
+    """An 8-wire and a kept-wires elastic plant at X_HOLD, same dampers, same stretch."""
+    r7 = Robot(robot.geometry.select_wires(keep))
+    t0 = _hold(robot, X_HOLD)
+    Xd0 = np.r_[0.01, -0.02, 0.0, 0.05, 0.1, -0.05]
+    p8 = sim.ElasticPlant(robot, dt, substeps, damping=c)
+    p7 = sim.ElasticPlant(r7, dt, substeps, damping=c[keep])
+    p8.set_state(X_HOLD, Xd0, tensions=t0)
+    p7.set_state(X_HOLD, Xd0, tensions=t0[keep])
+    return p8, p7, t0
+
+
+@pytest.mark.parametrize("i", [1, 5])
+def test_elastic_break_at_zero_equals_the_rig_without_the_wire(robot, i):
+    """The elastic plant with wire i broken at t = 0: body, drums and springs of the other
+    wires follow the 7-wire elastic plant built from ``select_wires`` (an independent model)
+    to 1e-9; the broken wire's drum runs free under its motor force, m L'' = -tau - b L'
+    (closed form: L' = (L'_0 + tau/b) e^(-b t / m) - tau/b, or L'_0 - tau t / m for b = 0)."""
+    keep = [k for k in range(8) if k != i]
+    c = np.linspace(20.0, 55.0, 8)
+    p8, p7, t0 = _elastic_pair(robot, keep, c)
+    p8.apply_fault(WireFault(i, 0.0, "break"))
+    tau = t0 + np.random.default_rng(i).uniform(-3, 3, 8)
+    n = 8
+    L0, Ld0 = p8.x[18 + i], p8.x[18 + n + i]
+    x0 = p8.x[:18].copy()
+    steps = 150
+    for _ in range(steps):
+        t8 = p8.step(tau, np.zeros(6))[0]
+        t7 = p7.step(tau[keep], np.zeros(6))[0]
+        np.testing.assert_allclose(t8[keep], t7, atol=1e-7)
+        assert t8[i] == 0.0
+    np.testing.assert_allclose(p8.x[:18], p7.x[:18], atol=1e-9)
+    np.testing.assert_allclose(p8.x[18 : 18 + n][keep], p7.x[18 : 18 + 7], atol=1e-9)
+    np.testing.assert_allclose(p8.x[18 + n :][keep], p7.x[18 + 7 :], atol=1e-9)
+    assert np.abs(p8.x[:18] - x0).max() > 1e-3  # it moved: a real comparison
+    m, b = robot.geometry.actuator_inertia[i], robot.geometry.actuator_damping[i]
+    T = steps * p8.dt
+    if b > 0:
+        k = b / m
+        ld = (Ld0 + tau[i] / b) * np.exp(-k * T) - tau[i] / b
+        L = L0 - tau[i] / b * T + (Ld0 + tau[i] / b) * (1 - np.exp(-k * T)) / k
+    else:
+        ld, L = Ld0 - tau[i] / m * T, L0 + Ld0 * T - 0.5 * tau[i] / m * T**2
+    assert p8.x[18 + n + i] == pytest.approx(ld, abs=1e-9)
+    assert p8.x[18 + i] == pytest.approx(L, abs=1e-10)
+
+
+def test_elastic_all_winches_stuck_equal_the_locked_plant(robot):
+    """Every winch stuck at t = 0 on the elastic plant: the locked-winch plant
+    (``ElasticPlant(..., locked=True)``, L fixed, tau ignored) from the same state, to 1e-9;
+    the held lengths never move."""
+    c = np.full(8, 30.0)
+    t0 = _hold(robot, X_HOLD)
+    Xd0 = np.r_[0.0, 0.01, 0.0, 0.0, -0.05, 0.02]
+    free = sim.ElasticPlant(robot, 1e-3, 8, damping=c)
+    lock = sim.ElasticPlant(robot, 1e-3, 8, damping=c, locked=True)
+    free.set_state(X_HOLD, Xd0, tensions=t0)
+    lock.set_state(X_HOLD, Xd0, tensions=t0)
+    for w in range(8):
+        free.apply_fault(WireFault(w, 0.0, "stuck"))
+    held = free.x[18:26].copy()
+    np.testing.assert_array_equal(held, lock.x[18:26])
+    tau = t0 + 5.0  # ignored by both: the drums do not move
+    for _ in range(150):
+        tf = free.step(tau, np.zeros(6))[0]
+        tl = lock.step(tau, np.zeros(6))[0]
+        np.testing.assert_allclose(tf, tl, atol=1e-7)
+    np.testing.assert_allclose(free.x[:18], lock.x[:18], atol=1e-9)
+    np.testing.assert_array_equal(free.x[18:26], held)
+    assert np.abs(free.x[12:18]).max() > 1e-3  # the body moves on the springs
