@@ -8,6 +8,7 @@ the CPU time is the steadier of the two. Used for docs/planning.md, "Where the t
 
     python scripts/planner_timing.py            # about 30 s on an idle 2-core machine
     python scripts/planner_timing.py --fatrop   # + fatrop (its build alone is about 25 s)
+    python scripts/planner_timing.py --variants # + MUMPS orderings, lean form compiled (~3 min)
 """
 
 from __future__ import annotations
@@ -78,10 +79,55 @@ def ipopt_split(sc) -> None:
         print(f"  ipopt {k:32s} {float(m.group(1)) if m else float('nan'):6.3f} s cpu")
 
 
+def variants(rounds: int = 3) -> None:
+    """Cold-solve CPU seconds of IPOPT option variants on one planner (interleaved rounds,
+    minimum and all), then the lean form with its own compiled kernels against the default
+    (compiled into a temporary WDPSS_OPT_CACHE: nothing is left behind)."""
+    sc = load_scenario(ROOT / "problems" / "sweep_paper.toml")
+    pl = Planner(sc)
+    base = dict(sc.solver.options)
+    cases = {
+        "default (pivot order 7, automatic)": {},
+        "mumps_pivot_order 0 (AMD)": {"mumps_pivot_order": 0},
+        "mumps_pivot_order 2 (AMF)": {"mumps_pivot_order": 2},
+        "mumps_pivot_order 6 (QAMD)": {"mumps_pivot_order": 6},
+        "min_refinement_steps 0": {"min_refinement_steps": 0},
+        "constr_mult_init_max 0": {"constr_mult_init_max": 0},
+    }
+    pl.solve(warm=False)
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(rounds):
+        for k, opts in cases.items():
+            sc.solver.options.clear()
+            sc.solver.options.update({**base, **opts})
+            _, _, cpu = _timed(lambda: pl.solve(warm=False))
+            times[k].append(cpu)
+    sc.solver.options.clear()
+    sc.solver.options.update(base)
+    for k, v in times.items():
+        print(f"  {k:36s} cold min {min(v):5.2f} s cpu ({', '.join(f'{x:.2f}' for x in v)})")
+    with tempfile.TemporaryDirectory() as cache:
+        old = os.environ.get("WDPSS_OPT_CACHE")
+        os.environ["WDPSS_OPT_CACHE"] = cache
+        try:
+            for _ in range(2):
+                case(sc, "default form, shipped kernels")
+                case(sc, "lean form, compiled kernels", lean=True, compile=True)
+        finally:
+            if old is None:
+                os.environ.pop("WDPSS_OPT_CACHE")
+            else:
+                os.environ["WDPSS_OPT_CACHE"] = old
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fatrop", action="store_true", help="also fatrop vs IPOPT, 30 intervals")
+    ap.add_argument("--variants", action="store_true", help="only IPOPT variants, lean form")
     args = ap.parse_args(argv)
+    if args.variants:
+        variants()
+        return 0
     sc = load_scenario(ROOT / "problems" / "sweep_paper.toml")
     case(sc, "SX virtual machine", compile=False)
     case(sc, "shipped compiled kernels (default)")

@@ -17,6 +17,7 @@ from wdpss_opt.control import Ramp
 from wdpss_opt.control.faults import (
     BREAK_GAP,
     BREAK_PERIODS,
+    STUCK_IMPULSE,
     STUCK_PERIODS,
     FaultMonitor,
     SafeStop,
@@ -56,7 +57,7 @@ def _run(rig, name, ref, fault, duration, response="auto"):
     return res, fault_outcomes(res, ref)[0]
 
 
-@pytest.mark.parametrize("name", ["ctc", "mpc"])
+@pytest.mark.parametrize("name", ["ctc", "mpc", "pd-qp"])
 def test_break_detected_and_held_on_the_remaining_wires(rig9, short_sweep, name):
     """Wire 9 breaks mid-sweep: found once its drum has reeled in BREAK_GAP past the joint
     (the drum under the motor force alone: t = sqrt(2 BREAK_GAP m / tau), the body held),
@@ -73,8 +74,12 @@ def test_break_detected_and_held_on_the_remaining_wires(rig9, short_sweep, name)
     assert np.all(res.tensions[int(T_FAULT / DT) :, 8] == 0.0)
     assert out["peak_tension"] <= 199.0 + 1e-6
     err = np.degrees(res.orientation_error())
-    # CTC: exponential at wn = 20 rad/s; the MPC (q, r of the paper file) settles slower
-    assert err[-1] < {"ctc": 0.05, "mpc": 0.25}[name] * err[k:].max()
+    # CTC: exponential at wn = 20 rad/s; the MPC (q, r of the paper file) and the PD law
+    # (which lags the ramp: its drums are still at the start, not stuck) settle slower
+    assert err[-1] < {"ctc": 0.05, "mpc": 0.25, "pd-qp": 0.5}[name] * err[k:].max()
+    # one detection, the real one (before the stuck rule read the drum physics, pd-qp's lag
+    # behind the ramp's start read as two stuck winches at 64 ms)
+    assert [(f["wire"], f["kind"]) for f in res.fault_log] == [(9, "break")]
 
 
 def test_safe_stop_comes_to_rest_where_the_stop_planned(rig9, short_sweep):
@@ -99,8 +104,9 @@ def test_safe_stop_comes_to_rest_where_the_stop_planned(rig9, short_sweep):
 def test_stuck_winch_detected_and_its_drum_held(robot):
     """A stuck winch mid-cruise (CTC on the paper sweep): its drum length is constant from the
     fault on, the monitor finds it after STUCK_PERIODS periods of a still drum (the first
-    speed sample after the fault already reads 0), and with no holdable attitude on 7 wires
-    the rig is reported lost."""
+    speed sample after the fault already reads 0, and the stop is an impulse m v of about
+    0.5 N s, above STUCK_IMPULSE at once), and with no holdable attitude on 7 wires the rig is
+    reported lost."""
     setup = load_tracking(PROBLEMS / "track_paper.toml")
     ref = Shifted(setup.reference, 5.0)
     ctrl = make_controller("ctc", setup.options["ctc"])
@@ -146,6 +152,59 @@ def test_break_rule_on_hand_made_measurements_and_paper_pd(robot):
             "response": "none: this controller cannot drop a wire",
         }
     ]
+
+
+def test_stuck_rule_reads_the_drum_equation_on_hand_made_measurements(robot):
+    """The stuck rule on measurements written by hand: a still drum whose load-cell tension
+    equals the command (m L'' = t - tau - b L' holds: balanced, healthy) is never stuck, however
+    long; a still drum pulled by F = t - tau = 8 N is stuck as soon as the impulse F dt k it
+    did not move under exceeds STUCK_IMPULSE (k = ceil(STUCK_IMPULSE / (F dt)) = 13 force
+    readings, each judged by the speed of the period after it, and the first reading gives
+    no speed: reading 15); a drum moving as that force makes it move (L' = F t / m) is not,
+    and neither is a still drum whose wire breaks (tension 0 at a reading, the drum free from
+    then on)."""
+    X = robot.home
+    ref = Ramp(math.radians(-5), math.radians(5), 0.157, 0.3, X0=X)
+    m = robot.geometry.actuator_inertia[5]
+    F = 8.0
+    first = math.ceil(STUCK_IMPULSE / (F * DT))
+    assert first > STUCK_PERIODS
+    for case in ("balanced", "pulled", "moving"):
+        ctrl = make_controller("paper-pd")
+        ctrl.fault_monitor = FaultMonitor()
+        ctrl.reset(robot, ref, DT)
+        lw0 = robot.call("lengths", X)[0].copy()
+        found = None
+        for k in range(40):
+            tau = ctrl.step(k * DT, X, np.zeros(6))
+            t = tau.copy()
+            lw = lw0.copy()
+            if case != "balanced":
+                t[5] += F
+            if case == "moving":  # L(t) = F t^2 / (2 m): the drum obeys its equation
+                lw[5] += F * ((k + 1) * DT) ** 2 / (2 * m)
+            ctrl.observe_wires((k + 1) * DT, t, lw)
+            if ctrl.fault_log and found is None:
+                found = k + 1
+        if case == "pulled":
+            assert found == first + 2 and ctrl.fault_log[0]["kind"] == "stuck", found
+            assert ctrl.fault_log[0]["wire"] == 6
+        else:
+            assert found is None, (case, ctrl.fault_log)
+    # A still drum held at 150 N whose wire breaks at reading 20: the 150 N it loses there is
+    # no force the drum ignored (an impulse of 0.15 N s in that period, above STUCK_IMPULSE):
+    # it runs free in the next period, L = L0 - tau t^2 / (2 m). No stuck winch.
+    mon = FaultMonitor()
+    mon.reset(robot, ref, DT)
+    tau = np.full(8, 150.0)
+    for k in range(40):
+        t = tau.copy()
+        lw = lw0.copy()
+        if k >= 19:
+            t[5] = 0.0
+            lw[5] -= tau[5] * ((k - 19) * DT) ** 2 / (2 * m)
+        found = mon.update((k + 1) * DT, t, lw, None, None, tau)
+        assert all(kind != "stuck" for _, kind in found), (k, found)
 
 
 @pytest.mark.parametrize(

@@ -152,6 +152,7 @@ class Controller:
         #: the tensions (N) the last step planned, for the monitor (set with a monitor only)
         self.planned_tensions: np.ndarray | None = None
         self._last_X: np.ndarray | None = None  # the last measured pose (for the monitor)
+        self._last_tau: np.ndarray | None = None  # the last command (for the monitor)
         self.until: float | None = None  # the run's last time, s (see reset)
 
     def reset(
@@ -182,7 +183,7 @@ class Controller:
         self.load = as_load(load)
         self.set_status(ControllerStatus.OK)
         self.failed, self.fault_log, self.planned_tensions = set(), [], None
-        self._last_X = None
+        self._last_X = self._last_tau = None
         self._setup()
         if self.fault_monitor is not None:
             self.fault_monitor.reset(model, reference, self.dt)
@@ -204,7 +205,8 @@ class Controller:
         # planned tensions are trusted only from a step whose distribution succeeded (after a
         # loss the clipped tensions of an infeasible distribution would read as more breaks)
         planned = self.planned_tensions if self.status is ControllerStatus.OK else None
-        for i, kind in mon.update(t, tensions, drum_lengths, planned, self._last_X):
+        found = mon.update(t, tensions, drum_lengths, planned, self._last_X, self._last_tau)
+        for i, kind in found:
             self._handle_fault(float(t), i, kind)
 
     def _handle_fault(self, t: float, i: int, kind: str) -> None:
@@ -295,7 +297,7 @@ class Controller:
         tau = np.asarray(self._step(t, X, Xd), dtype=float)
         if self.fault_monitor is not None:
             self.planned_tensions = self._planned_tensions(t, X, Xd, tau)
-            self._last_X = X
+            self._last_X, self._last_tau = X, tau
         if tau.shape != (n,) or not np.all(np.isfinite(tau)):
             bad = np.nonzero(~np.isfinite(tau.ravel()))[0] + 1
             self.set_status(

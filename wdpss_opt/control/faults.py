@@ -17,11 +17,20 @@ Detection (:class:`FaultMonitor`), per wire, with the documented constants below
   the drum takes to reel in ``BREAK_GAP`` (about ``sqrt(2 BREAK_GAP m_i / tau_i)``, ~10 ms on
   the paper rig at 100 N, less when the model falls away from the drum) plus
   ``BREAK_PERIODS - 1`` periods.
-* **stuck**: the measured drum speed ``(lw_k - lw_{k-1}) / dt`` is below
-  :data:`STUCK_SPEED_FRACTION` times the commanded wire speed (the rate of the wire's length
-  along the reference, ``d l_i(X_ref(t)) / dt``) while that commanded speed exceeds
-  :data:`STUCK_MIN_SPEED`, for :data:`STUCK_PERIODS` consecutive periods. A healthy drum follows
-  its wire to within the tracking error (sub-mm/s); a held one reads 0.
+* **stuck**: the drum is still (measured speed ``|lw_k - lw_{k-1}| / dt`` below
+  :data:`STUCK_MAX_SPEED`) for at least :data:`STUCK_PERIODS` consecutive periods *and* its own
+  equation of motion, ``m_i L_ddot_i = t_i - tau_i - b_i L_dot_i`` (the drum's inertia and
+  friction of the controller's model, the load cell's tension, the controller's last command),
+  has stopped holding: the impulse the forces gave the drum since it stopped, ``sum dt (t_i -
+  tau_i - b_i v_i)`` up to the previous reading (a force read now moves the drum in the next
+  period), differs from the momentum it gained, ``m_i (v_now - v_before)`` (``v_before`` the
+  speed before the still periods began), by more than :data:`STUCK_IMPULSE`. A healthy drum
+  obeys that equation whatever the tracking error (a lagging controller's drums are still
+  and balanced, not stuck); a held drum stops with the impulse ``m_i v_before`` at once, or,
+  held at rest, collects ``|t_i - tau_i| dt`` per period as soon as the command pulls on it. A
+  drum held at rest with the forces balanced is not found (nothing tells it from a healthy one,
+  and nothing moves it). Rigid plant: the tension measured at period k is the one under the
+  command of period k-1, as the rectangle rule needs.
 
 Reconfiguration (:meth:`wdpss_opt.control.base.Controller.observe_wires`): the failed wire's
 tension bounds become [0, 0] in the controller's distribution / QP and its command is no longer
@@ -55,9 +64,9 @@ __all__ = [
     "BREAK_TENSION_FRACTION",
     "CHECK_STEP",
     "RESPONSES",
-    "STUCK_MIN_SPEED",
+    "STUCK_IMPULSE",
+    "STUCK_MAX_SPEED",
     "STUCK_PERIODS",
-    "STUCK_SPEED_FRACTION",
     "FaultMonitor",
     "SafeStop",
     "feasible_along",
@@ -71,12 +80,12 @@ BREAK_TENSION_FRACTION = 0.5
 BREAK_GAP = 1e-3
 #: ... for this many consecutive control periods.
 BREAK_PERIODS = 3
-#: A stuck winch: drum speed below this fraction of the commanded wire speed ...
-STUCK_SPEED_FRACTION = 0.1
-#: ... while the commanded wire speed is above this (m/s) ...
-STUCK_MIN_SPEED = 2e-3
-#: ... for this many consecutive control periods.
-STUCK_PERIODS = 20
+#: A stuck winch: the drum still (speed below this, m/s) ...
+STUCK_MAX_SPEED = 2e-3
+#: ... for at least this many consecutive control periods ...
+STUCK_PERIODS = 3
+#: ... and its equation of motion off by this impulse (N s; 2 cm/s on the paper's 5 kg drums).
+STUCK_IMPULSE = 0.1
 #: Spacing (s) of the reference samples checked for a hold and for holdable attitudes.
 CHECK_STEP = 0.05
 #: What a controller does after a detection.
@@ -115,8 +124,14 @@ class FaultMonitor:
         self._model, self._ref, self._dt = model, reference, float(dt)
         self._tmin = np.asarray(model.tension_min, dtype=float)
         self._lengths = FastFunction(model.functions["lengths"])
+        g = model.geometry
+        self._m = np.asarray(g.actuator_inertia, dtype=float)
+        self._b = np.asarray(g.actuator_damping, dtype=float)
         self._low = np.zeros(n, dtype=int)
         self._still = np.zeros(n, dtype=int)
+        self._impulse = np.zeros(n)  # sum dt (t - tau - b v) over the still periods (N s)
+        self._v_before = np.zeros(n)  # drum speed before the still periods began (m/s)
+        self._v_prev = np.zeros(n)
         self._lw_prev: np.ndarray | None = None
         self.failed = np.zeros(n, dtype=bool)
         self.detections = []
@@ -126,8 +141,7 @@ class FaultMonitor:
         return self.responses.get(int(wire), self.response)
 
     def follow(self, reference: Any) -> None:
-        """The controller follows a new reference (a safe stop): the commanded wire speeds of
-        the stuck rule are taken along it from now on."""
+        """The controller follows a new reference (a safe stop)."""
         self._ref = reference
 
     def update(
@@ -137,9 +151,11 @@ class FaultMonitor:
         drum_lengths: np.ndarray,
         planned: np.ndarray | None,
         X: np.ndarray | None,
+        tau: np.ndarray | None = None,
     ) -> list[tuple[int, str]]:
-        """One period's measurements (N, m), the controller's last planned tensions (N) and
-        its last measured pose (None before its first step); returns the new detections
+        """One period's measurements (N, m), the controller's last planned tensions (N), its
+        last measured pose and its last command ``tau`` (N, applied over the period these
+        measurements end; None before its first step); returns the new detections
         ``(wire, kind)``."""
         if self._model is None:
             raise InputError("FaultMonitor.update called before reset")
@@ -152,14 +168,8 @@ class FaultMonitor:
             self._low = np.where(low & ~self.failed, self._low + 1, 0)
             for i in np.nonzero(self._low >= BREAK_PERIODS)[0]:
                 new.append((int(i), "break"))
-        if self._lw_prev is not None:
-            speed = (lw - self._lw_prev) / self._dt
-            cmd = self._commanded_speed(t)
-            still = (np.abs(cmd) > STUCK_MIN_SPEED) & (
-                np.abs(speed) < STUCK_SPEED_FRACTION * np.abs(cmd)
-            )
-            self._still = np.where(still & ~self.failed, self._still + 1, 0)
-            for i in np.nonzero(self._still >= STUCK_PERIODS)[0]:
+        if self._lw_prev is not None and tau is not None:
+            for i in self._stuck(t_meas, (lw - self._lw_prev) / self._dt, tau):
                 if all(i != j for j, _ in new):
                     new.append((int(i), "stuck"))
         self._lw_prev = lw.copy()
@@ -168,12 +178,23 @@ class FaultMonitor:
             self.detections.append((i, kind, float(t)))
         return new
 
-    def _commanded_speed(self, t: float) -> np.ndarray:
-        """Rate of the wire lengths along the reference at t (m/s, central difference)."""
-        h = self._dt
-        a = self._lengths(self._ref.sample(max(t - h, 0.0))[0])[0].copy()
-        b = self._lengths(self._ref.sample(t + h)[0])[0]
-        return (b - a) / (t + h - max(t - h, 0.0))
+    def _stuck(self, t_meas: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Wires whose drum is still and off its equation of motion (module docstring).
+
+        ``v``: the mean drum speeds over the period that just ended, ``t_meas`` the tensions at
+        its end, ``tau`` its command. A force read now shows in the drum's motion only in the
+        next period, so the impulse compared with the momentum is the one up to the previous
+        reading (a wire breaking at a reading is not a drum that did not respond)."""
+        still = (np.abs(v) < STUCK_MAX_SPEED) & ~self.failed
+        start = still & (self._still == 0)
+        self._v_before = np.where(start, self._v_prev, self._v_before)
+        self._still = np.where(still, self._still + 1, 0)
+        imp = np.where(start, 0.0, self._impulse)
+        off = np.abs(imp - self._m * (v - self._v_before)) > STUCK_IMPULSE
+        force = t_meas - np.asarray(tau, dtype=float) - self._b * v
+        self._impulse = np.where(still, imp + self._dt * force, 0.0)
+        self._v_prev = v
+        return np.nonzero(off & (self._still >= STUCK_PERIODS))[0]
 
 
 # ------------------------------------------------------------------------ feasibility checks
