@@ -8,7 +8,7 @@ the CPU time is the steadier of the two. Used for docs/planning.md, "Where the t
 
     python scripts/planner_timing.py            # about 30 s on an idle 2-core machine
     python scripts/planner_timing.py --fatrop   # + fatrop (its build alone is about 25 s)
-    python scripts/planner_timing.py --variants # + MUMPS orderings, lean form compiled (~3 min)
+    python scripts/planner_timing.py --variants # only: IPOPT variants, lean form compiled (~6 min)
 """
 
 from __future__ import annotations
@@ -87,8 +87,8 @@ def variants(rounds: int = 3) -> None:
     pl = Planner(sc)
     base = dict(sc.solver.options)
     cases = {
-        "default (pivot order 7, automatic)": {},
-        "mumps_pivot_order 0 (AMD)": {"mumps_pivot_order": 0},
+        "default (mumps_pivot_order 0, AMD)": {},
+        "mumps_pivot_order 7 (automatic)": {"mumps_pivot_order": 7},
         "mumps_pivot_order 2 (AMF)": {"mumps_pivot_order": 2},
         "mumps_pivot_order 6 (QAMD)": {"mumps_pivot_order": 6},
         "min_refinement_steps 0": {"min_refinement_steps": 0},
