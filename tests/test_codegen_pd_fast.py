@@ -249,3 +249,117 @@ def test_scalar_fallback_of_the_pairs_gives_the_same_bits(robot, pd_eval, tmp_pa
     ok = vec[:, 0] == OK  # (the info fields of a failed solve are unspecified)
     np.testing.assert_array_equal(vec[ok], sca[ok])
     assert ok.mean() > 0.5
+
+
+# --------------------------------------------------------------------------- the CasADi part
+def test_merged_casadi_part_equals_the_model_functions(robot):
+    """wdpss_ca_pd_terms (one CasADi Function: J and f0 wire by wire in JF) against the model's
+    separate functions on random states:
+    J = length_jacobian_closed, f0 = the actuator forces of inverse_dynamics at Xdd = 0, Q =
+    pd_force_sym's at X_ref = X + e (errors within pi: no wrap), g = Q - diag(I, E)^T w(0) and
+    M0 = diag(I, E)^T (w(e_j) - w(0)) column by column (inverse_dynamics is affine in Xdd: the
+    difference is exact to rounding); all to 1e-14 relative."""
+    from wdpss_opt.codegen.pd import pd_function
+    from wdpss_opt.control import gain_matrix
+    from wdpss_opt.control.paper_pd import pd_force_sym
+
+    f = pd_function(robot).function
+    fns = robot.functions
+    Kp, Kv = gain_matrix("Kp", DEFAULT_KP), gain_matrix("Kv", DEFAULT_KV)
+    sym = [ca.SX.sym(s, 6) for s in ("X", "Xd", "Xr", "Xdr", "w")]
+    _, _, Q_sym = pd_force_sym(robot, Kp, Kv, *sym)
+    law_Q = ca.Function("Q", sym, [Q_sym])
+    data = _states(robot, 60, 99)
+    n, upper = robot.n_wires, [(i, j) for j in range(6) for i in range(j + 1)]
+    for row in data:
+        X, Xd, X_ref, Xd_ref, w_load = (row[6 * i : 6 * i + 6] for i in range(5))
+        X_ref = X + np.clip(X_ref - X, -1.0, 1.0)  # within pi: the law does not wrap
+        M0, JF, g, Q = (np.array(o) for o in f(X, Xd, X_ref - X, Xd_ref, w_load))
+        assert JF.shape == (7, n)
+        J = np.array(fns["length_jacobian_closed"](X))
+        w0, f0 = (np.array(o).ravel() for o in fns["inverse_dynamics"](X, Xd, np.zeros(6), w_load))
+        Ef = np.eye(6)
+        Ef[3:, 3:] = np.array(fns["euler_rate_map"](X))
+        Q_ref = np.array(law_Q(X, Xd, X_ref, Xd_ref, w_load)).ravel()
+        M_ref = np.column_stack(
+            [
+                Ef.T
+                @ (np.array(fns["inverse_dynamics"](X, Xd, np.eye(6)[j], w_load)[0]).ravel() - w0)
+                for j in range(6)
+            ]
+        )
+        g_ref = Q_ref - Ef.T @ w0
+        for got, ref, rel in (
+            (JF[:6].T, J, 1e-14),
+            (JF[6], f0, 1e-14),
+            (Q.ravel(), Q_ref, 1e-14),
+            (g.ravel(), g_ref, 1e-14),
+            (M0.ravel(), np.array([M_ref[i, j] for i, j in upper]), 1e-14),
+        ):
+            err = np.abs(got - ref).max()
+            assert err <= rel * np.abs(ref).max(), (err, np.abs(ref).max())
+        # M0 is the symmetric mass matrix: the packed triangle mirrors the lower one
+        np.testing.assert_allclose(M_ref, M_ref.T, rtol=0, atol=1e-12 * np.abs(M_ref).max())
+
+
+# --------------------------------------------------------------------------- law and report
+LAW_HARNESS = r"""
+#include <stdio.h>
+#include "wdpss.h"
+/* per record of 30 inputs: rc_law, tau0, t_pred, JT (48) of wdpss_pd_law; rc, tau, tau0,
+   t_pred, status, wire, residual, margin, objective of wdpss_pd_step with a report */
+int main(void)
+{
+    double in[30], out[2 + 16 + 48 + 24 + 5];
+    wdpss_qp_info info;
+    while (fread(in, sizeof in[0], 30, stdin) == 30) {
+        out[0] = wdpss_pd_law(in, in + 6, in + 12, in + 18, in + 24, out + 1, out + 9, out + 17);
+        out[65] = wdpss_pd_step(in, in + 6, in + 12, in + 18, in + 24, out + 66, out + 74,
+                                out + 82, &info);
+        out[90] = info.status;
+        out[91] = info.wire;
+        out[92] = info.residual;
+        out[93] = info.margin;
+        out[94] = info.objective;
+        fwrite(out, sizeof out[0], 95, stdout);
+    }
+    return 0;
+}
+"""
+
+
+def test_pd_law_and_the_step_with_a_report(robot, pd_eval):
+    """wdpss_pd_law's J^T (unpacked from JF) against Python's, its tau0 and t_pred against the
+    step's; wdpss_pd_step with a report (J unpacked for it) gives the same bits as without,
+    and the report holds J^T v = 0, the limits (margin >= 0) and 1/2 |v|^2."""
+    folder = pd_eval.parent
+    (folder / "law_harness.c").write_text(LAW_HARNESS)
+    exe = folder / "law_harness"
+    cmd = ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-I", str(folder), "-o", str(exe)]
+    cmd += [str(folder / "law_harness.c"), str(folder / "libwdpss.a"), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0 and "warning" not in proc.stderr, proc.stderr
+    data = _states(robot, 200, 17)
+    raw = subprocess.run([str(exe)], input=data.tobytes(), capture_output=True, check=True)
+    out = np.frombuffer(raw.stdout).reshape(-1, 95)
+    flat, _ = run_binary(pd_eval, "pd_step", data, 24)
+    n = len(data)
+    f = paper_pd_function(robot, DEFAULT_KP, DEFAULT_KV, with_load=True).map(n)
+    _, _, JT = (np.array(r) for r in f(*[data[:, 6 * i : 6 * i + 6].T for i in range(5)]))
+    JT = JT.reshape(6, n, 8).transpose(1, 0, 2)  # (state, 6, 8)
+    assert np.all(out[:, 0] == OK)
+    c_JT = out[:, 17:65].reshape(n, 8, 6).transpose(0, 2, 1)  # column-major 6 x 8
+    np.testing.assert_allclose(c_JT, JT, rtol=0, atol=1e-13 * np.abs(JT).max())
+    np.testing.assert_array_equal(out[:, 1:17], flat[:, 9:25])  # tau0, t_pred as the step's
+    # a report changes nothing: codes, tau0, t_pred, and tau where it is defined
+    np.testing.assert_array_equal(out[:, 65], flat[:, 0])
+    np.testing.assert_array_equal(out[:, 74:90], flat[:, 9:25])
+    ok = out[:, 65] == OK
+    assert 0.9 < ok.mean() < 1.0  # some infeasible (their report's status is theirs)
+    np.testing.assert_array_equal(out[ok, 66:74], flat[ok, 1:9])
+    np.testing.assert_array_equal(out[:, 90], out[:, 65])
+    assert np.all(out[ok, 91] == -1)
+    v = out[ok, 66:74] - out[ok, 74:82]
+    assert np.all(out[ok, 92] <= 1e-9 * (1.0 + np.abs(out[ok, 66:74]).max(axis=1)))
+    assert np.all(out[ok, 93] >= 0.0)
+    np.testing.assert_allclose(out[ok, 94], 0.5 * (v * v).sum(axis=1), rtol=1e-12, atol=1e-12)

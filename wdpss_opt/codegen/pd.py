@@ -13,22 +13,27 @@ model predicts under tau0, and the null-space term ``v = argmin |v|`` s.t. ``J^T
 How the C computes it (issue 15: one factorisation instead of two symbolic inverses and a second
 QR). The C wraps the angle errors itself (``pd_wrap``, the translation of
 :func:`wdpss_opt.rotations.wrap_angles_sym` without libm away from the jumps at odd multiples of
-pi) and passes the wrapped pose error ``e`` to the CasADi part ``wdpss_ca_pd_terms``, which gives
-only formulas of the model, no solve: ``J`` and ``Q`` (from
-:func:`wdpss_opt.control.paper_pd.pd_force_sym`, the law's one home, see :func:`pd_terms_sym`) and
-the terms of the dynamics from the model's ``inverse_dynamics`` (wire wrench ``w(Xdd)``, actuator
-forces ``f(Xdd) = f0 + diag(m) J Xdd``, both affine in the pose acceleration). The wire balance
-``w(Xdd) = A (tau0 + f(Xdd))`` premultiplied by ``diag(I, E)^T`` (``diag(I, E)^T A = -J^T``) and
-``-J^T tau0 = Q`` give the symmetric positive definite system
+pi) and passes the wrapped pose error ``e`` to the CasADi part ``wdpss_ca_pd_terms``, which
+gives only formulas of the model, no solve: ``J`` and ``Q`` (from
+:func:`wdpss_opt.control.paper_pd.pd_force_sym`, the law's one home, see :func:`pd_terms_sym`)
+and the terms of the dynamics from the model's ``inverse_dynamics`` (wire wrench ``w(Xdd)``,
+actuator forces ``f(Xdd) = f0 + diag(m) J Xdd``, both affine in the pose acceleration). The wire
+balance ``w(Xdd) = A (tau0 + f(Xdd))`` premultiplied by ``diag(I, E)^T`` (``diag(I, E)^T A =
+-J^T``) and ``-J^T tau0 = Q`` give the symmetric positive definite system
 
     (M0 + J^T diag(m) J) Xdd = g - J^T f0,   M0 = diag(I, E)^T dw/dXdd,
     g = Q - diag(I, E)^T w(0),   t_pred = tau0 + f0 + diag(m) J Xdd.
 
-In ``wdpss_tension.c``: ``wdpss_pinv_factor`` makes one Householder QR ``J = Q1 R``;
-``wdpss_pinv_dynamics`` adds ``J^T diag(m) J`` (``m R^T R`` when all actuator inertias are equal,
-``PD_EQUAL_INERTIA``) and solves the system by Cholesky; ``wdpss_pinv_solve`` gives ``tau0 = -Q1
-R^-T Q`` and the null space ``Q2`` of the exact polygon search for v, in one pass over the
-reflectors. The numbers are the Python controller's to rounding
+The CasADi part is one Function with its common subexpressions merged, ``J`` and ``f0`` wire by
+wire in one output ``JF`` (:func:`per_wire_terms`) and the outputs in the order ``(M0, JF, g,
+Q)``: CasADi emits the operations in the order of the output elements, and this order keeps the
+fewest values alive at once (``scripts/pd_instructions.py`` counts them).
+
+In ``wdpss_tension.c``: ``wdpss_pinv_factor_jf`` makes one Householder QR ``J = Q1 R`` from
+``JF``; ``wdpss_pinv_dynamics`` adds ``J^T diag(m) J`` (``m R^T R`` when all actuator inertias
+are equal, ``PD_EQUAL_INERTIA``) and solves the system by Cholesky; ``wdpss_pinv_solve`` gives
+``tau0 = -Q1 R^-T Q`` and the null space ``Q2`` of the exact polygon search for v, in one pass
+over the reflectors. The numbers are the Python controller's to rounding
 (``tests/test_codegen_pd_fast.py``).
 """
 
@@ -62,8 +67,8 @@ class PDFunction(CFunction):
 
 
 def pd_terms_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray):
-    """Inputs, input names and outputs ``(J, Q, M0 packed upper, g, f0)`` of the CasADi part
-    (see the module docstring).
+    """Inputs, input names and outputs ``(M0 packed upper, JF, g, Q)`` of the CasADi part (see
+    the module docstring; ``JF`` holds ``J`` and ``f0`` wire by wire, :func:`per_wire_terms`).
 
     The pose error enters already wrapped (input ``e``, wrapped by the C, ``pd_wrap``): ``Q`` of
     :func:`~wdpss_opt.control.paper_pd.pd_force_sym` (the law's one home) is
@@ -91,21 +96,35 @@ def pd_terms_sym(robot: Robot, Kp: np.ndarray, Kv: np.ndarray):
     g = Q - ca.mtimes(Ef.T, ca.substitute(w_wires, Xdd, zero))
     f0 = ca.substitute(f_act, Xdd, zero)
     packed = ca.vertcat(*[M0[i, j] for j in range(6) for i in range(j + 1)])
-    outs = [ca.densify(o) for o in (J, Q, packed, g, f0)]
+    # this order of the outputs (and JF wire by wire) gives the fewest instructions at -O2
+    outs = [ca.densify(o) for o in (packed, per_wire_terms(J, f0), g, Q)]
     return [X, Xd, e, Xdr, w_load], ["X", "Xd", "e", "Xd_ref", "w_load"], outs
+
+
+def per_wire_terms(J, f0):
+    """``JF`` (7 x n): column k is wire k's row of ``J`` (6) and its ``f0`` (1).
+
+    The layout is chosen for the generated code, not for the caller: CasADi emits the
+    operations in the order of the output elements, so wire by wire the values of one wire
+    (its unit vector, its rates) are used up before the next wire's are computed and far fewer
+    must be kept in memory (211 instructions fewer a call than ``J``, ``f0`` as two outputs,
+    ``scripts/pd_instructions.py``)."""
+    n = J.shape[0]
+    return ca.horzcat(*[ca.vertcat(J[k, :].T, f0[k]) for k in range(n)])
 
 
 def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> PDFunction:
     """The CasADi part of the PD step as :class:`PDFunction` ``wdpss_ca_pd_terms``.
 
-    ``pd_terms(X, Xd, e, Xd_ref, w_load) -> (J, Q, M0, g, f0)``, ``e`` the wrapped pose error;
+    ``pd_terms(X, Xd, e, Xd_ref, w_load) -> (M0, JF, g, Q)``, ``e`` the wrapped pose error,
+    ``JF`` the per-wire ``(J, f0)`` of :func:`per_wire_terms`;
     gains as for :func:`wdpss_opt.control.gain_matrix` (scalar, 2 values, 6 values or 6 x 6),
     default :data:`DEFAULT_KP`, :data:`DEFAULT_KV`. The gains are compiled in.
     """
     Kp = gain_matrix("Kp", DEFAULT_KP if Kp is None else Kp)
     Kv = gain_matrix("Kv", DEFAULT_KV if Kv is None else Kv)
     ins, names, outs = pd_terms_sym(robot, Kp, Kv)
-    out_names = ["J", "Q", "M0", "g", "f0"]
+    out_names = ["M0", "JF", "g", "Q"]
     f = ca.Function(PREFIX + "pd_terms", ins, outs, names, out_names, {"cse": True})
     n = robot.n_wires
     in_ports = (
@@ -129,8 +148,6 @@ def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> PDFunction:
         ),
     )
     out_ports = (
-        Port("J", n, 6, "1, m/rad", "length Jacobian dl/dX"),
-        Port("Q", 6, 1, "N, N m", "K_P e + K_v e_dot + F_g, generalised force of the law"),
         Port(
             "M0",
             21,
@@ -139,8 +156,16 @@ def pd_function(robot: Robot, Kp: Any = None, Kv: Any = None) -> PDFunction:
             "rigid-body mass matrix in Euler coordinates, packed upper triangle "
             "((i, j), i <= j, at i + j (j + 1) / 2)",
         ),
+        Port(
+            "JF",
+            7,
+            n,
+            "1, m/rad; N",
+            "wire by wire (column k = wire k): rows 0-5 the length Jacobian's row dl_k/dX, "
+            "row 6 f0_k, the actuator inertia and damping force at Xdd = 0",
+        ),
         Port("g", 6, 1, "N, N m", "Q - diag(I, E)^T w(Xdd = 0)"),
-        Port("f0", n, 1, "N", "actuator inertia and damping forces at Xdd = 0"),
+        Port("Q", 6, 1, "N, N m", "K_P e + K_v e_dot + F_g, generalised force of the law"),
     )
     doc = (
         "Eq. (7) PD law, the formulas without any solve (wdpss_opt.codegen.pd): "
@@ -191,4 +216,5 @@ def _equal_inertia(m: tuple[float, ...]) -> str:
 
 
 def _n(pd: CFunction) -> str:
-    return str(pd.outputs[0].rows)
+    """The number of wires: the columns of the output JF."""
+    return str(next(p.cols for p in pd.outputs if p.name == "JF"))

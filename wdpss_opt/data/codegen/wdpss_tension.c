@@ -9,13 +9,14 @@
  * K^T s = b - M t_ref with K = (M diag(W)^-1/2)^T (n x 6). A Householder QR K = Q R splits
  * s = Q1 y + Q2 lambda: y is fixed by R^T y = b - M t_ref, and lambda (2 numbers) spans the null
  * space. Since |s|^2 = |y|^2 + |lambda|^2, the problem is: the point of the convex polygon
- * { lambda : lo <= s0 + Q2 lambda <= hi } nearest to the origin. It is the origin when that is
- * feasible; otherwise it lies on an edge, i.e. on one of the 2n lines where a bound is active,
- * at the point of that line's feasible interval nearest to the origin's projection. Checking the
- * origin and the 2n lines (each against the other n - 1 wires) is exact and costs O(n^2) flops;
- * the lines are visited by increasing distance to the origin, so the search stops at the first
- * line that cannot beat the best point found (usually after one or two lines). No candidate at
- * all proves the polygon empty: the pose is infeasible. No iteration, no allocation.
+ * { lambda : lo - s0 <= Q2 lambda <= hi - s0 } (s0 = Q1 y) nearest to the origin. It is the
+ * origin when that is feasible; otherwise it lies on an edge, i.e. on one of the 2n lines where a
+ * bound is active, at the point of that line's feasible interval nearest to the origin's
+ * projection. Checking the origin and the lines (each against the other n - 1 wires) is exact
+ * and costs O(n^2) flops; only the lines of bounds the origin violates are visited, farthest
+ * first, and the search stops at a point the KKT conditions prove optimal (usually the first
+ * line; see polygon_nearest). No candidate at all proves the polygon empty: the pose is
+ * infeasible. No iteration, no allocation.
  *
  * wdpss_pinv_box (the PD step's solver) is the same problem with M = J^T, t_ref = the
  * minimum-norm solution x0 = J (J^T J)^-1 b and W = I: there y = 0, and one QR of J gives both
@@ -23,6 +24,7 @@
  *
  * This file is copied verbatim by wdpss_opt.codegen; the geometry lives in wdpss.h.
  */
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -85,6 +87,21 @@ static pair_d pair_load(const double *x) /* unaligned */
 static void pair_store(double *x, pair_d p) { memcpy(x, &p, sizeof p); }
 static double pair_lo(pair_d p) { return p[0]; }
 static double pair_hi(pair_d p) { return p[1]; }
+typedef long long pair_mask __attribute__((vector_size(16)));
+/* b where mask (all ones), else a */
+static pair_d pair_select(pair_mask mask, pair_d b, pair_d a)
+{
+    return (pair_d)((mask & (pair_mask)b) | (~mask & (pair_mask)a));
+}
+/* max_d / min_d element by element (a NaN b gives a) */
+static pair_d pair_max(pair_d a, pair_d b) { return pair_select(b > a, b, a); }
+static pair_d pair_min(pair_d a, pair_d b) { return pair_select(b < a, b, a); }
+/* |x| where x is finite, else 0 */
+static pair_d pair_abs_finite(pair_d x)
+{
+    pair_d a = (pair_d)((pair_mask)x & (pair_mask){0x7fffffffffffffffLL, 0x7fffffffffffffffLL});
+    return pair_select(a <= DBL_MAX, a, pair_set(0.0, 0.0));
+}
 #else
 typedef struct {
     double lo, hi;
@@ -112,6 +129,16 @@ static void pair_store(double *x, pair_d p)
 }
 static double pair_lo(pair_d p) { return p.lo; }
 static double pair_hi(pair_d p) { return p.hi; }
+static pair_d pair_max(pair_d a, pair_d b)
+{
+    return pair_set(max_d(a.lo, b.lo), max_d(a.hi, b.hi));
+}
+static pair_d pair_min(pair_d a, pair_d b)
+{
+    return pair_set(min_d(a.lo, b.lo), min_d(a.hi, b.hi));
+}
+static double abs_finite(double x) { return fabs(x) <= DBL_MAX ? fabs(x) : 0.0; }
+static pair_d pair_abs_finite(pair_d x) { return pair_set(abs_finite(x.lo), abs_finite(x.hi)); }
 #endif
 
 /* Are a[i], b[i], c[i] (NW each, NW even) all finite? As finite_all, in pairs. */
@@ -304,21 +331,21 @@ static int kkt_vertex(const double lam[2], int j, int j_upper, int r, int r_uppe
     return (j_upper ? alpha <= 0.0 : alpha >= 0.0) && (r_upper ? beta <= 0.0 : beta >= 0.0);
 }
 
-/* The point nearest to the origin on the line {lambda : s0_j + N_j lambda = c} (c = lo_j, or
+/* The point nearest to the origin on the line {lambda : N_j lambda = c} (c = lo_j, or
  * hi_j when upper) within the polygon. Feasible interval of sigma along the line: exact
  * [slo, shi] for the answer, and widened by the tolerance to decide whether it is empty.
  * Returns 0 if it is empty, else 1, or 2 when the KKT conditions prove the point the optimum
  * of the whole polygon (the bound of the line violated at the origin, see polygon_nearest). */
-static int line_candidate(int j, int upper, const double s0[NW], const double N0[NW],
-                          const double N1[NW], const double lo[NW], const double hi[NW],
-                          const double tol[NW], double lam[2])
+static int line_candidate(int j, int upper, const double N0[NW], const double N1[NW],
+                          const double lo[NW], const double hi[NW], const double tol[NW],
+                          double lam[2])
 {
     double n0 = N0[j], n1 = N1[j], nn = n0 * n0 + n1 * n1, nrm = sqrt(nn);
     double c = upper ? hi[j] : lo[j], l0[2], d[2], sig;
     double slo = -INFINITY, shi = INFINITY, slo_w = -INFINITY, shi_w = INFINITY;
     int k, k_lo = -1, k_hi = -1, up_lo = 0, up_hi = 0;
-    l0[0] = n0 * (c - s0[j]) / nn;
-    l0[1] = n1 * (c - s0[j]) / nn;
+    l0[0] = n0 * c / nn;
+    l0[1] = n1 * c / nn;
     d[0] = -n1 / nrm;
     d[1] = n0 / nrm;
     UNROLL
@@ -327,7 +354,7 @@ static int line_candidate(int j, int upper, const double s0[NW], const double N0
         if (k == j) {
             continue;
         }
-        base = s0[k] + N0[k] * l0[0] + N1[k] * l0[1];
+        base = N0[k] * l0[0] + N1[k] * l0[1];
         slope = N0[k] * d[0] + N1[k] * d[1];
         if (fabs(slope) < 1e-14) {
             if (!inside(base, lo[k], hi[k], tol[k])) {
@@ -377,7 +404,7 @@ static int line_candidate(int j, int upper, const double s0[NW], const double N0
                : 1;
 }
 
-/* The point lambda of the polygon {lo <= s0 + N0 lambda_0 + N1 lambda_1 <= hi} (N orthonormal)
+/* The point lambda of the polygon {lo <= N0 lambda_0 + N1 lambda_1 <= hi} (N orthonormal)
  * nearest to the origin, exactly (see the top of this file). Returns WDPSS_OK, or
  * WDPSS_INFEASIBLE with *wire the wire whose tension the null space cannot move (or -1).
  * Only the lines of bounds the origin violates are searched: at the nearest point p (if not
@@ -387,9 +414,8 @@ static int line_candidate(int j, int upper, const double s0[NW], const double N0
  * farthest first (every line's distance is a lower bound of |p|^2, so the farthest line's
  * projection, if feasible, is p); the search ends at a point the KKT conditions prove optimal,
  * else it takes the best point of all the lines. */
-static int polygon_nearest(const double s0[NW], const double N0[NW], const double N1[NW],
-                           const double lo[NW], const double hi[NW], const double tol[NW],
-                           double best[2], int *wire)
+static int polygon_nearest(const double N0[NW], const double N1[NW], const double lo[NW],
+                           const double hi[NW], const double tol[NW], double best[2], int *wire)
 {
     double dist[NW], best_val = INFINITY;
     int line[NW], m = 0, q, j, found = 0;
@@ -402,23 +428,23 @@ static int polygon_nearest(const double s0[NW], const double N0[NW], const doubl
         double nn = N0[j] * N0[j] + N1[j] * N1[j], c, dj;
         int code;
         if (nn < 1e-24) { /* the null space cannot move this wire: its tension is fixed */
-            if (!inside(s0[j], lo[j], hi[j], tol[j])) {
+            if (!inside(0.0, lo[j], hi[j], tol[j])) {
                 *wire = j;
                 return WDPSS_INFEASIBLE;
             }
             continue;
         }
-        if (s0[j] < lo[j]) {
+        if (0.0 < lo[j]) {
             c = lo[j];
             code = 2 * j;
-        } else if (s0[j] > hi[j]) {
+        } else if (0.0 > hi[j]) {
             c = hi[j];
             code = 2 * j + 1;
         } else {
             continue;
         }
         /* a violated (so finite) bound: its line, by decreasing distance (insertion sort) */
-        dj = (c - s0[j]) * (c - s0[j]) / nn;
+        dj = c * c / nn;
         for (q = m; q > 0 && dist[q - 1] < dj; --q) {
             dist[q] = dist[q - 1];
             line[q] = line[q - 1];
@@ -432,7 +458,7 @@ static int polygon_nearest(const double s0[NW], const double N0[NW], const doubl
     }
     for (q = 0; q < m; ++q) {
         double lam[2], val;
-        int got = line_candidate(line[q] / 2, line[q] % 2, s0, N0, N1, lo, hi, tol, lam);
+        int got = line_candidate(line[q] / 2, line[q] % 2, N0, N1, lo, hi, tol, lam);
         if (got) {
             val = lam[0] * lam[0] + lam[1] * lam[1];
             if (!found || val < best_val) {
@@ -545,7 +571,12 @@ int wdpss_box_qp(const double M[NC * NW], const double b[NC], const double t_min
         return WDPSS_SINGULAR;
     }
     solution_and_null_space(K, rdiag, beta, rhs, s0, nsp[0], nsp[1]);
-    rc = polygon_nearest(s0, nsp[0], nsp[1], lo, hi, tol, best, &wire);
+    UNROLL
+    for (j = 0; j < NW; ++j) { /* the bounds on N lambda = s - s0 */
+        lo[j] -= s0[j];
+        hi[j] -= s0[j];
+    }
+    rc = polygon_nearest(nsp[0], nsp[1], lo, hi, tol, best, &wire);
     if (rc != WDPSS_OK) {
         set_info(info, rc, wire);
         return rc;
@@ -558,12 +589,13 @@ int wdpss_box_qp(const double M[NC * NW], const double b[NC], const double t_min
     return WDPSS_OK;
 }
 
-/* Which input of wdpss_pinv_box is not finite: WDPSS_BAD_INPUT, else `otherwise`. */
+/* Which input of wdpss_pinv_box is not finite: WDPSS_BAD_INPUT, else `otherwise` (J == NULL:
+ * only b and d are checked). */
 static int pinv_box_failure(const double J[NW * NC], const double b[NC], const double d[NW],
                             int otherwise)
 {
-    return finite_all(J, NW * NC) && finite_all(b, NC) && finite_all(d, NW) ? otherwise
-                                                                             : WDPSS_BAD_INPUT;
+    int finite = (J == NULL || finite_all(J, NW * NC)) && finite_all(b, NC) && finite_all(d, NW);
+    return finite ? otherwise : WDPSS_BAD_INPUT;
 }
 
 /* The QR of the PD step's solver, packed: qr[0 .. NW NC) the reflectors and R above the
@@ -578,6 +610,25 @@ int wdpss_pinv_factor(const double J[NW * NC], double qr[NW * NC + 2 * NC])
     UNROLL
     for (i = 0; i < NW * NC; i += 2) {
         pair_store(qr + i, pair_load(J + i));
+    }
+    return householder_qr(qr, QR_RDIAG(qr), QR_BETA(qr));
+}
+
+/* The PD step's per-wire layout JF (7 x NW, column-major): column k holds wire k's row of J
+ * (JF[c + 7 k] = J[k][c], c < 6) and its actuator force at zero acceleration (JF[6 + 7 k]). */
+#define JF_ROWS 7
+#define JF_J(JF, k, c) ((JF)[(c) + JF_ROWS * (k)])
+#define JF_F0(JF, k) ((JF)[NC + JF_ROWS * (k)])
+
+int wdpss_pinv_factor_jf(const double JF[JF_ROWS * NW], double qr[NW * NC + 2 * NC])
+{
+    int i, c;
+    UNROLL
+    for (c = 0; c < NC; ++c) {
+        UNROLL
+        for (i = 0; i < NW; ++i) {
+            qr[i + NW * c] = JF_J(JF, i, c);
+        }
     }
     return householder_qr(qr, QR_RDIAG(qr), QR_BETA(qr));
 }
@@ -633,8 +684,9 @@ static int cholesky_solve(double M[21], const double r[NC], double x[NC])
     return 1;
 }
 
-/* M += J^T diag(m) J (packed upper): m R^T R from the QR when every m_k is m[0] (equal_m). */
-static void add_actuator_mass(const double J[NW * NC], const double qr[NW * NC + 2 * NC],
+/* M += J^T diag(m) J (packed upper): m R^T R from the QR when every m_k is m[0] (equal_m), else
+ * from JF. */
+static void add_actuator_mass(const double JF[JF_ROWS * NW], const double qr[NW * NC + 2 * NC],
                               const double m[NW], int equal_m, double M[21])
 {
     const double *rdiag = QR_RDIAG(qr);
@@ -654,52 +706,56 @@ static void add_actuator_mass(const double J[NW * NC], const double qr[NW * NC +
         }
         return;
     }
-    {
-        double mJ[NW * NC];
-        UNROLL
-        for (k = 0; k < NW * NC; ++k) {
-            mJ[k] = m[k % NW] * J[k];
-        }
-        UNROLL
-        for (j = 0; j < NC; ++j) {
-            UNROLL
-            for (i = 0; i <= j; ++i) {
-                M[UP(i, j)] += dot_from(J + NW * i, mJ + NW * j, 0);
+    for (j = 0; j < NC; ++j) {
+        for (i = 0; i <= j; ++i) {
+            double acc = 0.0;
+            for (k = 0; k < NW; ++k) {
+                acc += JF_J(JF, k, i) * (m[k] * JF_J(JF, k, j));
             }
+            M[UP(i, j)] += acc;
         }
     }
 }
 
-int wdpss_pinv_dynamics(const double J[NW * NC], const double qr[NW * NC + 2 * NC],
+/* sum_c JF_J(JF, k, c) x[c]: wire k's row of J times x (6), in pairs of coordinates. */
+static double jf_row_dot(const double JF[JF_ROWS * NW], int k, const double x[NC])
+{
+    const double *row = JF + JF_ROWS * k;
+    pair_d acc = pair_mul(pair_load(row), pair_load(x));
+    acc = pair_axpy(acc, 1.0, pair_mul(pair_load(row + 2), pair_load(x + 2)));
+    acc = pair_axpy(acc, 1.0, pair_mul(pair_load(row + 4), pair_load(x + 4)));
+    return pair_lo(acc) + pair_hi(acc);
+}
+
+int wdpss_pinv_dynamics(const double JF[JF_ROWS * NW], const double qr[NW * NC + 2 * NC],
                         const double m[NW], int equal_m, double M[21], const double g[NC],
-                        const double f0[NW], double d[NW])
+                        double d[NW])
 {
     double r[NC], Xdd[NC];
-    pair_d acc[NW / 2];
+    pair_d acc[NC / 2];
     int j, k;
-    add_actuator_mass(J, qr, m, equal_m, M);
+    add_actuator_mass(JF, qr, m, equal_m, M);
     UNROLL
-    for (j = 0; j < NC; ++j) { /* r = g - J^T f0 */
-        r[j] = g[j] - dot_from(J + NW * j, f0, 0);
+    for (j = 0; j < NC / 2; ++j) { /* r = g - J^T f0, wire by wire in pairs of coordinates */
+        acc[j] = pair_set(0.0, 0.0);
+    }
+    UNROLL
+    for (k = 0; k < NW; ++k) {
+        UNROLL
+        for (j = 0; j < NC / 2; ++j) {
+            acc[j] = pair_axpy(acc[j], JF_F0(JF, k), pair_load(JF + JF_ROWS * k + 2 * j));
+        }
+    }
+    UNROLL
+    for (j = 0; j < NC / 2; ++j) {
+        pair_store(r + 2 * j, pair_sub(pair_load(g + 2 * j), acc[j]));
     }
     if (!cholesky_solve(M, r, Xdd)) {
         return finite_all(M, 21) && finite_all(r, NC) ? WDPSS_SINGULAR : WDPSS_EVAL_ERROR;
     }
     UNROLL
-    for (k = 0; k < NW / 2; ++k) { /* d = f0 + diag(m) J Xdd, J Xdd by rows in pairs */
-        acc[k] = pair_set(0.0, 0.0);
-    }
-    UNROLL
-    for (j = 0; j < NC; ++j) {
-        UNROLL
-        for (k = 0; k < NW / 2; ++k) {
-            acc[k] = pair_axpy(acc[k], Xdd[j], pair_load(J + NW * j + 2 * k));
-        }
-    }
-    UNROLL
-    for (k = 0; k < NW / 2; ++k) {
-        pair_d mk = pair_mul(pair_load(m + 2 * k), acc[k]);
-        pair_store(d + 2 * k, pair_add(pair_load(f0 + 2 * k), mk));
+    for (k = 0; k < NW; ++k) { /* d = f0 + diag(m) J Xdd */
+        d[k] = JF_F0(JF, k) + m[k] * jf_row_dot(JF, k, Xdd);
     }
     return WDPSS_OK;
 }
@@ -709,7 +765,7 @@ int wdpss_pinv_solve(const double qr[NW * NC + 2 * NC], const double J[NW * NC],
                      const double t_max[NW], double x[NW], double x0[NW], double xd[NW],
                      wdpss_qp_info *info)
 {
-    double nsp[2][NW], s0[NW], lo_x[NW], hi_x[NW], lo[NW], hi[NW], tol[NW], best[2];
+    double nsp[2][NW], lo_x[NW], hi_x[NW], lo[NW], hi[NW], tol[NW], best[2];
     int i, j, rc, wire;
 
     if (x == NULL) {
@@ -727,7 +783,8 @@ int wdpss_pinv_solve(const double qr[NW * NC + 2 * NC], const double J[NW * NC],
         return rc;
     }
     /* t_min <= xd + v <= t_max  <=>  x0 + t_min - xd <= x0 + v <= x0 + t_max - xd: the
-     * problem of wdpss_box_qp with M = J^T, b = J^T x0, t_ref = x0, W = I, where s0 = 0. */
+     * problem of wdpss_box_qp with M = J^T, b = J^T x0, t_ref = x0, W = I, where s0 = 0: lo and
+     * hi are the bounds on v itself. */
     UNROLL
     for (j = 0; j < NW; j += 2) {
         pair_d x0j = pair_load(x0 + j), xdj = pair_load(xd + j);
@@ -737,25 +794,33 @@ int wdpss_pinv_solve(const double qr[NW * NC + 2 * NC], const double J[NW * NC],
         pair_store(hi_x + j, hxj);
         pair_store(lo + j, pair_sub(lxj, x0j));
         pair_store(hi + j, pair_sub(hxj, x0j));
-        pair_store(s0 + j, pair_set(0.0, 0.0));
     }
     UNROLL
-    for (j = 0; j < NW; ++j) {
-        tol[j] = bound_tol(1.0, lo_x[j], hi_x[j]);
+    for (j = 0; j < NW; j += 2) { /* bound_tol(1, lo_x, hi_x), the same numbers in pairs */
+        pair_d m = pair_max(pair_abs_finite(pair_load(lo_x + j)),
+                            pair_abs_finite(pair_load(hi_x + j)));
+        pair_store(tol + j, pair_scale(pair_add(pair_set(1.0, 1.0), m), WDPSS_TENSION_TOL));
     }
-    rc = polygon_nearest(s0, nsp[0], nsp[1], lo, hi, tol, best, &wire);
+    rc = polygon_nearest(nsp[0], nsp[1], lo, hi, tol, best, &wire);
     if (rc != WDPSS_OK) {
         rc = pinv_box_failure(J, b, d, rc);
         set_info(info, rc, rc == WDPSS_BAD_INPUT ? -1 : wire);
         return rc;
     }
-    finish(x0, s0, nsp[0], nsp[1], best, NULL, lo_x, hi_x, x);
+    UNROLL
+    for (j = 0; j < NW; j += 2) { /* finish(x0, s0 = 0, ...), in pairs */
+        pair_d sj = pair_mul(pair_load(nsp[0] + j), pair_set(best[0], best[0]));
+        pair_d tj = pair_axpy(sj, best[1], pair_load(nsp[1] + j));
+        tj = pair_add(pair_load(x0 + j), tj);
+        tj = pair_min(pair_max(tj, pair_load(lo_x + j)), pair_load(hi_x + j));
+        pair_store(x + j, tj);
+    }
     if (!finite_pairs(x, x0, xd)) {
         rc = pinv_box_failure(J, b, d, WDPSS_EVAL_ERROR);
         set_info(info, rc, -1);
         return rc;
     }
-    if (info != NULL) {
+    if (info != NULL && J != NULL) {
         double bx[NC];
         UNROLL
         for (i = 0; i < NC; ++i) { /* J^T x0 */
