@@ -27,7 +27,10 @@ one after the other, a change of the shared machine's load looked like a differe
 ``MPC step H=20``: the whole generated step (``wdpss_opt.codegen.mpc_step``, timed inside the
 driver around each ``mpc_step`` call) against ``MPC.step`` in this process, on the same
 measured states, each pass from a fresh reset: the paper sweep, 300 periods (quick: the home
-hold, 20 periods, everything built at ``-O0`` so that the smoke test builds in seconds).
+hold, 20 periods, everything built at ``-O0`` so that the smoke test builds in seconds). Two
+QP methods, each in C and in Python, the four passes interleaved: OSQP (ADMM) and the exact
+Riccati + active-set solver (``MPC(qp="riccati")``, ``mpc_lqp.c``); the 0.3 ms aim of issue
+15 is judged on the faster C row.
 
     python -m benchmarks.bench_codegen [--quick]
 """
@@ -398,13 +401,15 @@ def _mpc_rows(quick: bool) -> tuple[dict, dict]:
 _STEP = "MPC step H=20"
 _C_STEP = f"C {_STEP}, generated (whole step)"
 _PY_STEP = f"Python {_STEP}, MPC.step"
+_C_STEP_LQP = f"C {_STEP}, generated, Riccati + active set"
+_PY_STEP_LQP = f"Python {_STEP}, MPC.step, Riccati + active set"
 
 
 def _step_setup(quick: bool):
     """The H = 20 MPC (the [mpc] options of track_paper.toml) reset on the paper sweep (full)
     or holding the home pose for 0.2 s (quick: a short reference table), and the measured
     states of the periods to time: from t = 1 s (quick: 0.02 s) on the reference, 1 mm /
-    0.2 deg / 1 cm/s / 1 deg/s of noise."""
+    0.2 deg / 1 cm/s / 1 deg/s of noise. ``fresh(qp)``: a new reset MPC with that QP method."""
     from wdpss_opt.control import SetPoint
     from wdpss_opt.control.mpc import MPC
     from wdpss_opt.studies import load_tracking
@@ -420,53 +425,139 @@ def _step_setup(quick: bool):
     X = X + np.hstack([rng.normal(0, 1e-3, (n, 3)), np.radians(rng.normal(0, 0.2, (n, 3)))])
     Xd = Xd + np.hstack([rng.normal(0, 1e-2, (n, 3)), np.radians(rng.normal(0, 1, (n, 3)))])
 
-    def fresh():
-        mpc = MPC(horizon=20, **opts)
+    def fresh(qp: str = "osqp"):
+        mpc = MPC(horizon=20, **opts, qp=qp)
         mpc.reset(setup.plant, ref, dt)
         return mpc
 
     return fresh, T, X, Xd
 
 
+def _build_steps(mpcs: dict, tmp: str, quick: bool) -> tuple[dict, tuple]:
+    """Generate and build the C step of each MPC (``{qp: mpc}``). CasADi's Jacobian file is
+    the same for all (same Functions): compiled once (at -O1 it takes minutes) and its object
+    copied to the others, after checking the sources are identical."""
+    import shutil
+
+    from wdpss_opt.codegen.mpc_step import write_mpc_step
+
+    # The quick form (a smoke test in the test suite) builds everything at -O0, in
+    # seconds; the full form -O2, CasADi's Jacobian file -O1 (see the generated Makefile).
+    flags = ("-O0", "MODEL_CFLAGS=-O0", "LIN_CFLAGS=-O0")
+    if not quick:
+        flags = ("-O2", "", "LIN_CFLAGS=-O1")
+    results, first = {}, None
+    for qp, mpc in mpcs.items():
+        res = write_mpc_step(mpc, Path(tmp) / f"mpc_step_{qp}")
+        if first is not None:
+            src = first.folder / "mpc_step_lin.c"
+            if src.read_bytes() == (res.folder / "mpc_step_lin.c").read_bytes():
+                shutil.copy(first.folder / "mpc_step_lin.o", res.folder / "mpc_step_lin.o")
+        build(res.folder, ("-j2", *filter(None, flags[1:]), "all"), cflags=flags[0])
+        results[qp] = res
+        first = first or res
+    return results, flags
+
+
+#: The C functions that solve the QP in each method's step (callgrind's --toggle-collect).
+_QP_FUNCTIONS = {
+    "osqp": ("osqp_solve", "osqp_update_data_vec", "osqp_update_data_mat", "osqp_warm_start"),
+    "riccati": ("mpc_lqp_solve", "mpc_lqp_set_stages"),
+}
+
+
+def mpc_step_instructions(res, qp: str, T, X, Xd) -> dict | None:
+    """Instructions per period counted by callgrind in the built driver of ``res`` over the
+    records: the whole ``mpc_step`` and its QP part (the functions of ``_QP_FUNCTIONS``).
+    None when valgrind is not installed."""
+    import shutil
+
+    from wdpss_opt.codegen.mpc_step import _records
+
+    if shutil.which("valgrind") is None:
+        return None
+    data = _records(T, X, Xd).tobytes()
+    counts = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for part, funcs in (("step", ("mpc_step",)), ("qp", _QP_FUNCTIONS[qp])):
+            out = Path(tmp) / f"callgrind.{part}"
+            cmd = ["valgrind", "--tool=callgrind", *(f"--toggle-collect={f}" for f in funcs)]
+            cmd += [f"--callgrind-out-file={out}", str(res.driver), str(res.table)]
+            proc = subprocess.run(cmd, input=data, capture_output=True, check=False)
+            if proc.returncode != 0:
+                return {"error": proc.stderr.decode(errors="replace").strip().splitlines()[-1:]}
+            total = next(
+                int(line.split()[1])
+                for line in out.read_text().splitlines()
+                if line.startswith("summary:")
+            )
+            counts[part] = total / len(T)
+    return {
+        "instructions_per_period": counts["step"],
+        "qp_instructions_per_period": counts["qp"],
+        "periods": len(T),
+        "command": "valgrind --tool=callgrind --toggle-collect=mpc_step mpc_step_driver "
+        "reference.bin < records (and --toggle-collect=" + ",".join(_QP_FUNCTIONS[qp]) + ")",
+    }
+
+
 def _mpc_step_rows(quick: bool) -> tuple[dict, dict]:
-    """The whole MPC step at H = 20: generated C (driver, the step timed inside C) against
-    MPC.step in this process, on the same measured states from a fresh reset each pass."""
+    """The whole MPC step at H = 20, QP by OSQP and by the Riccati + active-set solver:
+    generated C (driver, the step timed inside C) against MPC.step in this process, on the
+    same measured states from a fresh reset each pass; the four passes interleaved."""
     import time
 
-    from wdpss_opt.codegen.mpc_step import run_mpc_step, write_mpc_step
+    from wdpss_opt.codegen.mpc_step import run_mpc_step
 
     fresh, T, X, Xd = _step_setup(quick)
     repeats = 2 if quick else 5
-    py_med, taus = [], None
-    mpc = fresh()
+    methods = ("osqp", "riccati")
+    first = {qp: fresh(qp) for qp in methods}
+    c_med = {qp: [] for qp in methods}
+    py_med = {qp: [] for qp in methods}
+    c_iter, taus, runs = {}, {}, {}
     with tempfile.TemporaryDirectory() as tmp:
-        res = write_mpc_step(mpc, Path(tmp) / "mpc_step")
-        # The quick form (a smoke test in the test suite) builds everything at -O0, in
-        # seconds; the full form -O2, CasADi's Jacobian file -O1 (see the generated Makefile).
-        flags = ("-O0", "MODEL_CFLAGS=-O0", "LIN_CFLAGS=-O0")
-        if not quick:
-            flags = ("-O2", "", "LIN_CFLAGS=-O1")
-        build(res.folder, ("-j2", *filter(None, flags[1:]), "all"), cflags=flags[0])
-        c_med, c_iter = [], 0.0
-        for r in range(repeats):  # interleaved: C pass, Python pass
-            run = run_mpc_step(res, T, X, Xd)
-            c_med.append(float(np.median(run.step_ns)))
-            c_iter = float(run.iterations.mean())
-            m = mpc if r == 0 else fresh()
-            per, out = [], []
-            for k in range(len(T)):
-                t0 = time.perf_counter_ns()
-                out.append(m.step(T[k], X[k], Xd[k]))
-                per.append(time.perf_counter_ns() - t0)
-            py_med.append(float(np.median(per)))
-            taus = np.array(out)
-    rows = {_C_STEP: _stats(c_med), _PY_STEP: _stats(py_med)}
+        res, flags = _build_steps(first, tmp, quick)
+        for r in range(repeats):  # interleaved: C passes, then Python passes
+            for qp in methods:
+                run = run_mpc_step(res[qp], T, X, Xd)
+                c_med[qp].append(float(np.median(run.step_ns)))
+                c_iter[qp] = float(run.iterations.mean())
+                runs[qp] = run
+            for qp in methods:
+                m = first[qp] if r == 0 else fresh(qp)
+                per, out = [], []
+                for k in range(len(T)):
+                    t0 = time.perf_counter_ns()
+                    out.append(m.step(T[k], X[k], Xd[k]))
+                    per.append(time.perf_counter_ns() - t0)
+                py_med[qp].append(float(np.median(per)))
+                taus[qp] = np.array(out)
+        counted = (
+            {}
+            if quick
+            else {qp: mpc_step_instructions(res[qp], qp, T[:60], X[:60], Xd[:60]) for qp in methods}
+        )
+    rows = {
+        _C_STEP: _stats(c_med["osqp"]),
+        _C_STEP_LQP: _stats(c_med["riccati"]),
+        _PY_STEP: _stats(py_med["osqp"]),
+        _PY_STEP_LQP: _stats(py_med["riccati"]),
+    }
     extra = {
         "periods": len(T),
         "reference": "home hold 0.2 s (quick)" if quick else "paper sweep",
-        "iterations_per_period": c_iter,
-        "max_force_difference_N": float(np.abs(run.tau - taus).max()),
+        "iterations_per_period": c_iter["osqp"],
+        "riccati_passes_per_period": c_iter["riccati"],
+        "max_force_difference_N": float(np.abs(runs["osqp"].tau - taus["osqp"]).max()),
+        "riccati_max_force_difference_N": float(
+            np.abs(runs["riccati"].tau - taus["riccati"]).max()
+        ),
+        "riccati_vs_osqp_force_difference_N": float(
+            np.abs(runs["riccati"].tau - runs["osqp"].tau).max()
+        ),
         "cflags": " ".join(filter(None, flags)),
+        "callgrind_60_periods": counted,
     }
     return rows, extra
 
@@ -482,7 +573,7 @@ def _baseline_of(label: str) -> str:
     if _MPC in label:
         return _PY_MPC_SOLVE if "solve only" in label else _PY_MPC
     if _STEP in label:
-        return _PY_STEP
+        return _PY_STEP_LQP if "Riccati" in label else _PY_STEP
     if "lengths + A" in label:
         return _PY_LS
     if "lengths" in label:
@@ -518,7 +609,8 @@ def run(quick: bool = False) -> dict:
         rows["C PD step (law + exact v)"]["median"]
         + rows["C tension, distribute (A, gravity, polygon)"]["median"]
     ) / 1e3
-    mpc_step_ms = rows[_C_STEP]["median"] / 1e6
+    # the aim is met by the faster of the two C steps (OSQP, Riccati + active set)
+    mpc_step_ms = min(rows[_C_STEP]["median"], rows[_C_STEP_LQP]["median"]) / 1e6
     pd_us = rows["C PD step (law + exact v)"]["median"] / 1e3
     pd_count = {f: pd_step_instructions(robot, data, f) for f in ("-O2", "-O2 -march=x86-64-v3")}
     accuracy = {
@@ -545,7 +637,7 @@ def run(quick: bool = False) -> dict:
                 "value": step,
                 "met": bool(step <= 20.0),
             },
-            "C MPC step H=20 <= 0.3 ms (issue 15)": {
+            "C MPC step H=20 <= 0.3 ms (issue 15; the faster QP method)": {
                 "target": 0.3,
                 "value": mpc_step_ms,
                 "met": bool(mpc_step_ms <= 0.3),

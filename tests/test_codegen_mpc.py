@@ -38,6 +38,7 @@ from wdpss_opt.codegen.mpc_qp import (
 from wdpss_opt.control import SetPoint
 from wdpss_opt.control.mpc import MPC
 from wdpss_opt.errors import InputError
+from wdpss_opt.tension.osqp_backend import new_osqp
 
 qpsolvers = pytest.importorskip("qpsolvers")
 pytestmark = pytest.mark.skipif(
@@ -224,11 +225,11 @@ def test_the_update_sequence_is_the_described_one(sweep):
 
 
 def test_recording_changes_nothing(sweep):
-    """The same MPC with the default solver factory (osqp.OSQP, no recorder) gives the same
+    """The same MPC with the default solver factory (new_osqp, no recorder) gives the same
     actuator forces bit for bit: the recorder only forwards."""
     setup = sweep.setup
     mpc = MPC(horizon=10, **sweep.opts)
-    assert mpc.solver_factory is osqp.OSQP
+    assert mpc.solver_factory is new_osqp
     mpc.reset(setup.plant, setup.reference, 1.0 / setup.rate, setup.loads()[1])
     taus = []
     for t, d in zip(TIMES, sweep.deviations, strict=True):

@@ -31,7 +31,7 @@ from wdpss_opt.codegen.mpc_step import (
 from wdpss_opt.control.mpc import MPC
 from wdpss_opt.errors import InputError
 from wdpss_opt.signals import ControllerStatus
-from wdpss_opt.sim import simulate
+from wdpss_opt.studies.tracking import run
 
 pytestmark = pytest.mark.skipif(
     shutil.which("cc") is None or shutil.which("make") is None,
@@ -69,18 +69,7 @@ class Recorder:
 
 def _run(setup, ctrl):
     X0 = setup.reference.sample(0.0)[0] + OFFSET
-    return simulate(
-        setup.plant,
-        ctrl,
-        setup.reference,
-        DURATION,
-        rate=setup.rate,
-        substeps=setup.substeps,
-        controller_model=setup.controller_model(),
-        X0=X0,
-        Xd0=np.zeros(6),
-        clearances=False,
-    )
+    return run(setup, ctrl, duration=DURATION, X0=X0, Xd0=np.zeros(6), clearances=False)
 
 
 @pytest.fixture(scope="module")
@@ -252,3 +241,124 @@ def test_cli_refuses_a_tracking_problem_of_another_rig(tmp_path, capsys):
     assert main([*args, str(PROBLEMS / "track_paper.toml")]) == 2
     assert "controller model is not the rig" in capsys.readouterr().err
     assert not out.exists()  # refused before anything was written
+
+
+# ---------------------------------------------------------------------- qp="riccati" (mpc_lqp.c)
+TIGHT = 53.0  # N of margin: limits 54 / 147 N, the reference's wire 1 at 54.4 N: rows active
+
+
+class ActiveRecorder(Recorder):
+    """A Recorder that also keeps, per period, the number of tension rows in the MPC's
+    working set at its optimum and its Riccati passes."""
+
+    def step(self, t, X, Xd):
+        tau = super().step(t, X, Xd)
+        self.active = [*getattr(self, "active", []), int(np.count_nonzero(self.inner._ws))]
+        return tau
+
+
+@pytest.fixture(scope="module")
+def gen_lqp(tmp_path_factory, gen):
+    """The step generated from a Riccati MPC (same options, tension margin TIGHT) after its
+    Python closed loop; built once."""
+    opts = {k: v for k, v in gen.opts.items() if k != "margin"}
+    mpc = MPC(horizon=H, **opts, margin=TIGHT, qp="riccati")
+    py = ActiveRecorder(mpc)
+    sim_py = _run(gen.setup, py)
+    folder = tmp_path_factory.mktemp("mpclqp") / "mpc_step"
+    res = write_mpc_step(mpc, folder)
+    # CasADi's Jacobian file is the OSQP step's (same Functions): reuse its object
+    lin = "mpc_step_lin.c"
+    assert (folder / lin).read_bytes() == (gen.folder / lin).read_bytes()
+    shutil.copy(gen.folder / "mpc_step_lin.o", folder / "mpc_step_lin.o")
+    log = build(folder, ("-j2", "all", "mpc_step_driver_malloc"))
+    return SimpleNamespace(
+        mpc=mpc, opts=opts, py=py, sim_py=sim_py, res=res, log=log, folder=folder
+    )
+
+
+def test_riccati_step_has_no_osqp_and_builds_clean(gen_lqp):
+    names = set(gen_lqp.res.files)
+    assert {"mpc_lqp.c", "mpc_lqp.h"} <= names
+    assert not any(n.startswith("osqp/") for n in names)
+    assert gen_lqp.log.warnings == []
+    strict = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wshadow", "-Werror", "-fsyntax-only"]
+    for name in ("mpc_step.c", "mpc_lqp.c", "mpc_step_driver.c"):
+        subprocess.run(["cc", *strict, "-I.", name], cwd=gen_lqp.folder, check=True)
+    out = subprocess.run(
+        ["nm", str(gen_lqp.folder / "libmpcstep.a")], capture_output=True, text=True
+    ).stdout
+    assert "osqp_solve" not in out and "mpc_lqp_solve" in out
+
+
+def test_riccati_closed_loop_matches_python_with_active_limits(gen_lqp, gen):
+    """The C step (mpc_lqp.c) closes the loop through the pipe: forces = the Python Riccati
+    MPC's to 1e-8 N every period, with tension rows active at the optimum in some periods
+    (and none in others), and the OSQP MPC at the same margin agrees to its tolerance."""
+    active = np.array(gen_lqp.py.active)
+    assert 20 <= np.count_nonzero(active) <= len(active) - 20, np.count_nonzero(active)
+    c = CMpcController(gen_lqp.res)
+    try:
+        sim_c = _run(gen.setup, c)
+    finally:
+        c.close()
+    assert sim_c.info["stop_reason"] == "complete"
+    diff = np.abs(sim_c.tau - gen_lqp.sim_py.tau).max()
+    assert diff < TOL, diff
+    assert list(sim_c.status) == list(gen_lqp.sim_py.status)
+    assert np.all(sim_c.status == ControllerStatus.OK.value)
+    t, X, Xd, tau, _ = gen_lqp.py.arrays()
+    run = run_mpc_step(gen_lqp.res, t, X, Xd)
+    assert np.abs(run.tau - tau).max() < TOL
+    assert np.all(run.qp_status == 1) and run.iterations.max() >= 2
+    # the same QPs by OSQP (eps 1e-4): equal to a few 1e-3 N
+    osqp_mpc = MPC(horizon=H, **gen_lqp.opts, margin=TIGHT)
+    osqp_mpc.reset(gen.setup.controller_model(), gen.setup.reference, 1.0 / gen.setup.rate)
+    tau_o = np.array([osqp_mpc.step(*a) for a in zip(t, X, Xd, strict=True)])
+    assert np.abs(tau_o - tau).max() < 0.05, np.abs(tau_o - tau).max()
+
+
+def test_riccati_fallback_when_the_cap_is_hit(gen_lqp, gen):
+    """A cap of one Riccati pass on perturbed states with active rows: the last iterate
+    projected on the tension limits, in C (driver -n 1) as in Python (max_iter=1)."""
+    setup = gen.setup
+    mpc = MPC(horizon=H, **gen_lqp.opts, margin=TIGHT, qp="riccati", max_iter=1)
+    mpc.reset(setup.controller_model(), setup.reference, 1.0 / setup.rate)
+    rng = np.random.default_rng(3)
+    T = 0.5 + np.arange(12) * 1e-3
+    Xs, Xds, taus, st = [], [], [], []
+    for t in T:
+        X, Xd, _, _ = setup.reference.sample(t)
+        X = X + np.r_[rng.normal(0, 1e-2, 3), rng.normal(0, 3e-2, 3)]
+        taus.append(mpc.step(t, X, Xd))
+        st.append(mpc.status)
+        Xs.append(X)
+        Xds.append(Xd)
+    run = run_mpc_step(gen_lqp.res, T, np.array(Xs), np.array(Xds), max_iter=1)
+    not_solved = np.array([s is ControllerStatus.QP_NOT_SOLVED for s in st])
+    assert 0 < np.count_nonzero(not_solved) < len(T)
+    assert np.array_equal(run.rc == 1, not_solved) and np.all(run.iterations == 1)
+    assert np.abs(run.tau - np.array(taus)).max() < TOL
+    lo, hi = mpc._lo, mpc._hi
+    t_c = np.array(
+        [mpc._eval(x, xd, u, np.zeros(6))[1] for x, xd, u in zip(Xs, Xds, run.tau, strict=True)]
+    )
+    assert np.all(t_c >= lo - 1e-6) and np.all(t_c <= hi + 1e-6)
+    proc = subprocess.run(
+        [str(gen_lqp.res.driver), "-e", "1e-6", str(gen_lqp.res.table)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "no tolerance" in proc.stderr
+
+
+def test_riccati_step_does_not_allocate(gen_lqp):
+    t, X, Xd, _, _ = gen_lqp.py.arrays()
+    rec = np.hstack([t[:40, None], X[:40], Xd[:40], np.zeros((40, 6))])
+    proc = subprocess.run(
+        [str(gen_lqp.folder / "mpc_step_driver_malloc"), str(gen_lqp.res.table)],
+        input=rec.tobytes(),
+        capture_output=True,
+        check=True,
+    )
+    assert proc.stderr.decode().strip() == "records 40 allocations 0"

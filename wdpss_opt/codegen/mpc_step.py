@@ -14,7 +14,10 @@ tension limits; when OSQP does not solve the QP, its last iterate (or the LQR la
   attitude)``: ``lin``, ``eval``, ``tu``, ``error``, ``defect``) as ``wdpss_mpc_<name>``, so
   either attitude chart (``euler``, ``so3``) plugs in;
 * ``osqp/``: OSQP's generated solver of the MPC's QP, by the functions of
-  :mod:`wdpss_opt.codegen.mpc_qp` (same settings, same workspace as ``mpc_qp/``);
+  :mod:`wdpss_opt.codegen.mpc_qp` (same settings, same workspace as ``mpc_qp/``); or, for an
+  MPC with ``qp="riccati"``, ``mpc_lqp.c/.h`` instead (hand-written, static memory: the
+  Riccati recursion + primal-dual active set of :mod:`wdpss_opt.control.lqp`, same working-set
+  rule, order and cap; no OSQP code is generated or linked);
 * ``mpc_step.c/.h``: the step (template ``mpc_step.c``), ``mpc_step_config.h`` /
   ``mpc_step_data.c``: sizes and the MPC's constants (dt, tightened limits, LQR gain, the COO
   to CSC permutation of A's values);
@@ -164,6 +167,8 @@ def _config_header(mpc: MPC, qp, n_grid: int, settings: dict[str, Any]) -> str:
             f"#define MPC_STEP_NNZ_A {qp.A.nnz}",
             f"#define MPC_STEP_DU0 {qp.du0}        /* index of du_0 in z */",
             f"#define MPC_STEP_LIN_EVERY {mpc.lin_every}",
+            f"#define MPC_STEP_QP_RICCATI {int(_riccati(mpc))}  /* 1: mpc_lqp.c, 0: OSQP */",
+            f"#define MPC_STEP_MAX_ITER {int(mpc.max_iter)}  /* the MPC's iteration cap */",
             f"#define MPC_STEP_N_GRID {n_grid}    /* rows of the reference table */",
             f"#define MPC_STEP_REF_COLS {12 + n + 6}  /* X_ref, Xd_ref, u_ref, w_ref */",
             f"#define MPC_STEP_RECORD_IN {RECORD_IN}",
@@ -175,6 +180,9 @@ def _config_header(mpc: MPC, qp, n_grid: int, settings: dict[str, Any]) -> str:
             "extern const double mpc_step_hi[MPC_STEP_N_WIRES];   /* t_max - margin, N */",
             "extern const double mpc_step_K_lqr[MPC_STEP_N_WIRES * 12]; /* row-major n x 12 */",
             "extern const int mpc_step_perm[MPC_STEP_NNZ_A];      /* Ax[p] = coo[perm[p]] */",
+            "extern const double mpc_step_qdiag[12];              /* state weights */",
+            "extern const double mpc_step_r;                      /* input weight, 1/N^2 */",
+            "extern const double mpc_step_P_term[144];            /* terminal cost, 12 x 12 */",
             "",
             "#endif",
             "",
@@ -193,6 +201,9 @@ def _data_source(mpc: MPC, qp) -> str:
             f"const double mpc_step_hi[MPC_STEP_N_WIRES] = {c_array(mpc._hi)};",
             f"const double mpc_step_K_lqr[MPC_STEP_N_WIRES * 12] = {c_array(mpc._K_lqr)};",
             f"const int mpc_step_perm[MPC_STEP_NNZ_A] = {_int_array(qp.perm)};",
+            f"const double mpc_step_qdiag[12] = {c_array(mpc.qdiag)};",
+            f"const double mpc_step_r = {float(mpc.r)!r};",
+            f"const double mpc_step_P_term[144] = {c_array(mpc._P_term)};",
             "",
         ]
     )
@@ -237,14 +248,24 @@ def write_mpc_step(
     table = reference_table(mpc)
     if table.shape[0] < qp.horizon + 2:
         raise CodegenError(f"write_mpc_step: a reference of {table.shape[0]} grid points")
+    riccati = _riccati(mpc)
+    if riccati and settings:
+        raise CodegenError("write_mpc_step: OSQP settings given for an MPC with qp='riccati'")
     opts = {**qp.settings, **(settings or {}), "verbose": False}
-    texts = {"osqp/" + name: text for name, text in _osqp_sources(qp, opts).items()}
+    texts = {}
+    if not riccati:
+        texts = {"osqp/" + name: text for name, text in _osqp_sources(qp, opts).items()}
     texts.update(_model_sources(_step_functions(mpc)))
     texts["mpc_step_config.h"] = _config_header(mpc, qp, table.shape[0], opts)
     texts["mpc_step_data.c"] = _data_source(mpc, qp)
-    for name in ("mpc_step.c", "mpc_step.h", "mpc_step_driver.c", "malloc_count.h"):
+    names = ["mpc_step.c", "mpc_step.h", "mpc_linalg.h", "mpc_step_driver.c", "malloc_count.h"]
+    for name in names + (["mpc_lqp.c", "mpc_lqp.h"] if riccati else []):
         texts[name] = template(name)
-    texts["Makefile"] = _render_makefile(sorted(texts), "mpc_step.Makefile.in")
+    texts["Makefile"] = (
+        _render_makefile(sorted(texts), "mpc_step.Makefile.in")
+        .replace("@@LQP_OBJS@@", "mpc_lqp.o" if riccati else "")
+        .replace("@@LQP_HEADERS@@", "mpc_lqp.h" if riccati else "")
+    )
     texts["README.md"] = _readme(qp, mpc, table.shape[0])
     out = write_files(Path(folder), texts)
     try:
@@ -265,6 +286,11 @@ def write_mpc_step(
     )
 
 
+def _riccati(mpc: MPC) -> bool:
+    """True when the MPC solves its QP by the Riccati + active-set method (``qp="riccati"``)."""
+    return getattr(mpc, "qp", "osqp") == "riccati"
+
+
 def _readme(qp, mpc: MPC, n_grid: int) -> str:
     g = mpc.model.geometry
     return "\n".join(
@@ -275,8 +301,13 @@ def _readme(qp, mpc: MPC, n_grid: int) -> str:
             "regenerate rather than edit.",
             "",
             "- `mpc_step.h`: the API (`mpc_step_init`, `mpc_step`), codes, the table layout.",
+            "- `mpc_linalg.h`: the inverse and Cholesky solve the step and the QP solver share.",
             "- `mpc_step.c`: the step; `mpc_step_model.c`: CasADi's linearisation code; "
-            "`osqp/`: OSQP's generated solver (static workspace).",
+            + (
+                "`mpc_lqp.c`: the exact Riccati + active-set QP solver (static memory)."
+                if _riccati(mpc)
+                else "`osqp/`: OSQP's generated solver (static workspace)."
+            ),
             f"- `reference.bin`: the reference table ({n_grid} x {12 + qp.n_wires + 6} doubles).",
             "- `mpc_step_driver.c`: records `t, X, Xd, w` in, `rc, ..., tau` out (a pipe).",
             "",

@@ -37,12 +37,23 @@ tensions are the model's, not a linearisation's. If OSQP does not converge withi
 its last iterate (or the LQR law ``u_ref,0 - K dx_0`` if it has none) is projected onto the exact
 tension limits at the measured state (a small QP), so the limits hold anyway; ``status`` says so.
 
+The QP method is the ``qp`` option: ``"osqp"`` (above, the default) or ``"riccati"``, the same
+QP solved exactly by :class:`wdpss_opt.control.lqp.StageLQP` (the tension rows substituted as
+inputs, a Riccati recursion over the stages, a primal-dual active set on the tension limits;
+its stage matrices and empty-working-set factor set on each refresh, warm-started from the
+previous working set shifted by one stage; ``iterations`` counts its Riccati passes). The rest
+of the step is shared: exact first stage, the ``_project`` check of ``du_0``, and, when the
+active set does not settle within ``max_iter`` passes, its last iterate projected
+(``docs/tracking.md``, "MPC QP by Riccati recursion").
+
 The QP as a description. ``qp_data()`` returns the QP the solver was set up with at ``reset``
 (:class:`QPData`: P, q, A, l, u, the OSQP settings, the horizon and the index maps),
 ``qp_updates`` says which of its data each period changes (:class:`QPUpdates`) and
-``last_update`` holds what the last ``step`` gave the solver (:class:`QPUpdate`). Code generation
+``last_update`` holds what the last ``step`` gave the solver (:class:`QPUpdate`; with
+``qp="riccati"`` the same l, u and Ax, no warm start). Code generation
 (``wdpss_opt.codegen.mpc_qp``) reads these; it never intercepts the solver. The solver itself is
-made by ``solver_factory()`` (default ``osqp.OSQP``), called once per ``reset``; any object with
+made by ``solver_factory()`` (default :func:`~wdpss_opt.tension.osqp_backend.new_osqp`, an
+``osqp.OSQP`` on the builtin algebra), called once per ``reset``; any object with
 OSQP's ``setup``, ``update``, ``warm_start`` and ``solve`` will do, e.g. a recording wrapper
 given to this one instance.
 """
@@ -56,7 +67,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import osqp
 import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.optimize import lsq_linear
@@ -65,10 +75,12 @@ from ..errors import InputError
 from ..evaluators import FastFunction
 from ..rotations import so3_exp_sym, so3_log_sym, wrap_angles_mod_sym, wrap_angles_np
 from ..signals import ControllerStatus
+from ..tension.osqp_backend import new_osqp
 from .base import Controller, ControllerOptionError, check_option, whole_option
 from .ctc import reference_actuation_many
+from .lqp import StageLQP, shift_working_set
 
-__all__ = ["ATTITUDES", "MPC", "QPData", "QPUpdate", "QPUpdates"]
+__all__ = ["ATTITUDES", "MPC", "QP_METHODS", "QPData", "QPUpdate", "QPUpdates"]
 
 _NX = 12
 
@@ -222,6 +234,10 @@ class QPUpdate:
 
 #: The attitude charts of the MPC's error state (the ``attitude`` option).
 ATTITUDES = ("euler", "so3")
+#: The QP methods (the ``qp`` option): OSQP (ADMM) or the exact Riccati + active-set solver.
+QP_METHODS = ("osqp", "riccati")
+#: Default iteration caps of the two methods (ADMM iterations; Riccati passes).
+_MAX_ITER = {"osqp": 400, "riccati": 25}
 
 
 def _functions(robot, attitude: str = "euler") -> dict[str, ca.Function]:
@@ -431,13 +447,15 @@ class _Pattern:
 
 
 class MPC(Controller):
-    """LTV MPC on OSQP (see the module docstring).
+    """LTV MPC, its QP by OSQP or by a Riccati recursion + active set (module docstring).
 
     Args:
         horizon: H, prediction steps of one control period each.
         q: state weights (q_pos, q_att, q_vel, q_rate) or 12 values; r: input weight (1/N^2).
         margin: N kept inside the tension limits (constraint tightening).
-        eps: OSQP absolute and relative tolerance; max_iter: OSQP iteration cap.
+        eps: OSQP absolute and relative tolerance; max_iter: iteration cap, ADMM iterations
+            for ``qp="osqp"`` (default 400), Riccati passes of the active-set method for
+            ``qp="riccati"`` (default 25).
         lin_every: Jacobians are evaluated every lin_every periods along the reference and held
             in between (the reference moves little in a few ms); values and defects every period.
         attitude: the chart of the error state, ``"euler"`` (Euler-angle differences, wrapped;
@@ -445,8 +463,14 @@ class MPC(Controller):
             ``log(R_ref^T R)`` and body rate error ``R^T (omega - omega_ref)``, the model
             linearised in that chart: no singularity at pitch +/-90 deg; ``docs/tracking.md``).
         solver_factory: called with no arguments once per ``reset`` to make the QP solver
-            (default ``osqp.OSQP``); the object needs OSQP's ``setup``, ``update``,
-            ``warm_start`` and ``solve(raise_error=False)``.
+            (default :func:`~wdpss_opt.tension.osqp_backend.new_osqp`); the object needs
+            OSQP's ``setup``, ``update``,
+            ``warm_start`` and ``solve(raise_error=False)``. Not used with ``qp="riccati"``.
+        qp: the QP method, ``"osqp"`` (ADMM, tolerance ``eps``) or ``"riccati"`` (exact: a
+            Riccati recursion over the stages with the tension rows as inputs and a
+            primal-dual active set on their limits, :mod:`wdpss_opt.control.lqp`;
+            ``iterations`` counts its Riccati passes, warm start: the previous working set
+            shifted by one stage; ``docs/tracking.md``, "MPC QP by Riccati recursion").
     """
 
     name = "mpc"
@@ -458,10 +482,11 @@ class MPC(Controller):
         r: float = 1e-4,
         margin: float = 0.5,
         eps: float = 1e-4,
-        max_iter: int = 400,
+        max_iter: int | None = None,
         lin_every: int = 5,
-        solver_factory: Callable[[], Any] = osqp.OSQP,
+        solver_factory: Callable[[], Any] = new_osqp,
         attitude: str = "euler",
+        qp: str = "osqp",
     ) -> None:
         super().__init__()
         if not callable(solver_factory):
@@ -479,6 +504,13 @@ class MPC(Controller):
         )
         self.margin = float(check_option("margin", margin, lo=0.0, scalar=True))
         self.eps = float(check_option("eps", eps, lo=0.0, strict=True, scalar=True))
+        if not isinstance(qp, str) or qp not in QP_METHODS:
+            raise ControllerOptionError(
+                "qp", f"must be one of {', '.join(map(repr, QP_METHODS))}, got {qp!r}"
+            )
+        self.qp = qp
+        if max_iter is None:
+            max_iter = _MAX_ITER[qp]
         self.max_iter = whole_option("max_iter", max_iter, 1)
         self.iterations = 0
         self.lin_every = whole_option("lin_every", lin_every, 1)
@@ -513,6 +545,7 @@ class MPC(Controller):
         self._error = FastFunction(self._fns["error"])
         self._defect = FastFunction(self._fns["defect"])
         self._z = self._y = None
+        self._ws = None
         self._j_matrix = None
         self.last_update = None
 
@@ -603,6 +636,10 @@ class MPC(Controller):
             perm=self._perm,
         )
         qp = self._qp
+        if self.qp == "riccati":
+            self._solver = None
+            self._lqp = StageLQP(H, self.qdiag, self.r, P_term)
+            return
         self._solver = self.solver_factory()
         # The solver gets its own matrices: OSQP's wrapper keeps the objects it is set up with
         # and rebinds their ``data`` on every matrix update.
@@ -714,6 +751,8 @@ class MPC(Controller):
         lb, ub = self._bounds(j, dx0, X, Xd, w, t0)
         lb.setflags(write=False)
         ub.setflags(write=False)
+        if self.qp == "riccati":
+            return self._step_riccati(t, X, Xd, j, refresh, lb, ub, t0)
         Ax = wx = wy = None
         if refresh:
             Ax = self._coo[self._perm]
@@ -755,6 +794,60 @@ class MPC(Controller):
             f"mpc: {res.info.status}, {how} projected on the tension limits"
             + ("" if ok else " (projection failed)"),
         )
+        return self._U[j] + du
+
+    def _stages(self, jm: int) -> tuple[np.ndarray, ...]:
+        """Stage matrices (Ad, Bd, C = [Tq Tqd], Tu) of the window starting at grid jm: the
+        blocks the constraint matrix holds (``_assemble``)."""
+        dt, s = self.dt, slice(jm, jm + self.H)
+        # _discrete's operations, all stages at once
+        Av = np.concatenate([dt * self._Fq[s], np.eye(6) + dt * self._Fqd[s]], axis=2)
+        top = np.hstack([np.eye(6), np.zeros((6, 6))]) + dt * Av
+        Bv = dt * self._Fu[s]
+        Ad = np.concatenate([top, Av], axis=1)
+        Bd = np.concatenate([dt * Bv, Bv], axis=1)
+        C = np.concatenate([self._Tq[s], self._Tqd[s]], axis=2)
+        return Ad, Bd, C, self._Tu[s]
+
+    def _stage_data(self, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, ...]:
+        """x0 (12), offsets e (H, 12) and tension-deviation bounds (H, n) from OSQP's l, u:
+        ``e_k = (dt d^v_k + d^q_k, d^v_k)`` (the position row uses dqd_{k+1})."""
+        H, n = self.H, self.n
+        eq = lb[_NX : _NX + _NX * H].reshape(H, _NX)
+        dv, dq = eq[:, :6], eq[:, 6:]
+        e = np.hstack([self.dt * dv + dq, dv])
+        r0 = _NX + _NX * H
+        return lb[:_NX], e, lb[r0:].reshape(H, n), ub[r0:].reshape(H, n)
+
+    def _step_riccati(self, t, X, Xd, j, refresh, lb, ub, t0) -> np.ndarray:
+        """The QP by Riccati recursion + primal-dual active set (``qp="riccati"``)."""
+        Ax = None
+        if refresh:
+            self._lqp.set_stages(*self._stages(self._j_matrix))
+            Ax = self._coo[self._perm]
+            Ax.setflags(write=False)
+        self.last_update = QPUpdate(j, lb, ub, Ax, None, None)
+        x0, e, lt, ut = self._stage_data(lb, ub)
+        ws0 = None if self._ws is None else shift_working_set(self._ws)
+        res = self._lqp.solve(x0, e, lt, ut, ws0, self.max_iter)
+        self.iterations = res.iterations
+        self._ws = res.ws
+        self._z = np.r_[res.x.ravel(), res.du.ravel()]
+        self._y = None
+        du, ok = self._project(X, Xd, j, t, res.du[0], t0)
+        if res.converged:
+            if ok:
+                self.set_status(ControllerStatus.OK)
+            else:
+                self.set_status(
+                    ControllerStatus.PROJECTION_FAILED, "mpc: tension projection failed"
+                )
+        else:
+            self.set_status(
+                ControllerStatus.QP_NOT_SOLVED if ok else ControllerStatus.PROJECTION_FAILED,
+                f"mpc: riccati active set not converged in {res.iterations} passes, last "
+                "iterate projected on the tension limits" + ("" if ok else " (projection failed)"),
+            )
         return self._U[j] + du
 
     # ------------------------------------------------------------------ wire faults
@@ -860,7 +953,7 @@ class MPC(Controller):
             on_refresh=("Ax",),
             fixed=("P", "q"),
             refresh_every=self.lin_every,
-            warm_start=True,
+            warm_start=self.qp == "osqp",
         )
 
     def qp_matrices(self) -> dict[str, Any]:

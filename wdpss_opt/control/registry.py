@@ -44,7 +44,9 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     ),
     "mpc": ControllerEntry(
         MPC,
-        frozenset({"horizon", "q", "r", "margin", "eps", "max_iter", "lin_every", "attitude"}),
+        frozenset(
+            {"horizon", "q", "r", "margin", "eps", "max_iter", "lin_every", "attitude", "qp"}
+        ),
         "linear time-varying MPC, tension limits hard",
     ),
     "feed-forward": ControllerEntry(FeedForward, frozenset(), "open-loop inverse dynamics"),

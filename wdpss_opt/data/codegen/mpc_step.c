@@ -8,7 +8,10 @@
  *   refresh (first call, or j moved on by lin_every or backwards): Jacobians of the window
  *     (CasADi, held on the lin_every grid), constraint matrix values in CSC order
  *   bounds: dx_0 rows, reference defects (CasADi defect), exact first stage, tension rows
- *   OSQP (generated, static workspace): update l, u (and A), warm start shifted, solve
+ *   OSQP (generated, static workspace): update l, u (and A), warm start shifted, solve;
+ *     or, generated with MPC(qp="riccati") (MPC_STEP_QP_RICCATI), the exact Riccati +
+ *     active-set solver of mpc_lqp.c: stage matrices on a refresh, the previous working
+ *     set shifted by one stage, Riccati passes until the working set repeats
  *   solved: du_0 checked against the exact tension limits, projected if needed;
  *   not solved: last iterate (or the LQR law) projected; tau = u_ref,j + du_0.
  * Static memory only: nothing here allocates.
@@ -20,8 +23,14 @@
 #include "mpc_step.h"
 #include "mpc_step_lin.h"
 #include "mpc_step_model.h"
+#if MPC_STEP_QP_RICCATI
+#include "mpc_lqp.h"
+typedef double qp_float;
+#else
 #include "osqp.h"
 #include "wdpss_mpc_workspace.h"
+typedef OSQPFloat qp_float;
+#endif
 
 #define NW MPC_STEP_N_WIRES
 #define H MPC_STEP_HORIZON
@@ -32,14 +41,20 @@
 #define NLIN ((H - 1) / LE + 2)
 #define LIN_SIZE (72 + 18 * NW + NW * NW)
 #define COLS MPC_STEP_REF_COLS
+#include "mpc_linalg.h" /* after NW */
 
 /* ---- state (the static workspace) ------------------------------------------------------ */
 static const double *ref_table = NULL;
 static long j_matrix = -1;            /* grid index of the last matrix refresh, -1: none */
 static int have_z = 0;                /* a previous solution to warm-start from */
-static OSQPFloat z_prev[NZ], y_prev[NC], wx[NZ], wy[NC], lb[NC], ub[NC];
-static OSQPFloat Ax[MPC_STEP_NNZ_A];
+static qp_float lb[NC], ub[NC];
+#if MPC_STEP_QP_RICCATI
+static int lqp_max_iter = MPC_STEP_MAX_ITER; /* Riccati passes (mpc_step_set_max_iter) */
+#else
+static qp_float z_prev[NZ], y_prev[NC], wx[NZ], wy[NC];
+static qp_float Ax[MPC_STEP_NNZ_A];
 static double coo[MPC_STEP_NNZ_A];
+#endif
 static double blk0[LIN_SIZE];         /* Jacobians at the refresh index (stage-0 blocks) */
 static long ev_key[H];                /* cache of the reference's defects, tensions per grid */
 static double ev_dv[H][6], ev_dq[H][6], ev_t[H][NW];
@@ -156,6 +171,22 @@ static int ref_eval(long g, int *slot)
     return rc;
 }
 
+#if MPC_STEP_QP_RICCATI
+/* the stage matrices of the window starting at j (MPC._stages) for the Riccati solver */
+static int assemble(long j)
+{
+    const double *lin[H];
+    int k, rc = 0;
+    for (k = 0; k < H; ++k) {
+        lin[k] = lin_at(j + k, &rc);
+    }
+    if (rc == 0 && mpc_lqp_set_stages(lin) != 0) {
+        rc = 1;
+    }
+    memcpy(blk0, lin_at(j, &rc), sizeof blk0);
+    return rc;
+}
+#else
 /* COO values of the constraint matrix for the window starting at j (MPC._assemble), then
  * Ax in CSC order (Ax[p] = coo[perm[p]]). */
 static int assemble(long j)
@@ -223,6 +254,8 @@ static int assemble(long j)
     return rc;
 }
 
+#endif
+
 /* l, u for the window at j with the exact first stage (MPC._bounds) */
 static int bounds(long j, const double *dx0, const double *X, const double *Xd,
                   const double *w, const double *t0)
@@ -236,7 +269,7 @@ static int bounds(long j, const double *dx0, const double *X, const double *Xd,
     for (k = 0; k < H; ++k) {
         long g = j + k;
         double dv[6], dq[6], lf[6], tref[NW];
-        OSQPFloat *e = lb + 12 + 12 * k, *eu = ub + 12 + 12 * k;
+        qp_float *e = lb + 12 + 12 * k, *eu = ub + 12 + 12 * k;
         int sl;
         rc |= ref_eval(g, &sl);
         if (k == 0) {
@@ -281,6 +314,7 @@ static int bounds(long j, const double *dx0, const double *X, const double *Xd,
     return rc;
 }
 
+#if !MPC_STEP_QP_RICCATI
 /* warm start: the previous solution shifted by one period (MPC._shift, _shift_dual) */
 static void shift(void)
 {
@@ -311,94 +345,10 @@ static void shift(void)
     }
 }
 
-/* ---- exact projection onto the tension limits ------------------------------------------ */
-/* Inverse of an NW x NW column-major matrix by Gauss-Jordan elimination, partial pivoting. */
-static int invert(const double *A, double *B)
-{
-    double a[NW][2 * NW];
-    int i, j, k;
-    for (i = 0; i < NW; ++i) {
-        for (j = 0; j < NW; ++j) {
-            a[i][j] = A[i + NW * j];
-            a[i][NW + j] = i == j ? 1.0 : 0.0;
-        }
-    }
-    for (k = 0; k < NW; ++k) {
-        int p = k;
-        double piv;
-        for (i = k + 1; i < NW; ++i) {
-            if (fabs(a[i][k]) > fabs(a[p][k])) {
-                p = i;
-            }
-        }
-        if (!(fabs(a[p][k]) > 0.0)) {
-            return 1;
-        }
-        if (p != k) {
-            for (j = 0; j < 2 * NW; ++j) {
-                double tmp = a[k][j];
-                a[k][j] = a[p][j];
-                a[p][j] = tmp;
-            }
-        }
-        piv = a[k][k];
-        for (j = 0; j < 2 * NW; ++j) {
-            a[k][j] /= piv;
-        }
-        for (i = 0; i < NW; ++i) {
-            if (i != k && a[i][k] != 0.0) {
-                double fct = a[i][k];
-                for (j = 0; j < 2 * NW; ++j) {
-                    a[i][j] -= fct * a[k][j];
-                }
-            }
-        }
-    }
-    for (i = 0; i < NW; ++i) {
-        for (j = 0; j < NW; ++j) {
-            B[i + NW * j] = a[i][NW + j];
-        }
-    }
-    return 0;
-}
+#endif
 
-/* Solve G_FF x = b for the free set (Cholesky); returns 1 if G_FF is not positive definite. */
-static int solve_free(const double *G, const int *free_idx, int nf, double *b)
-{
-    double L[NW][NW];
-    int i, j, k;
-    for (i = 0; i < nf; ++i) {
-        for (j = 0; j <= i; ++j) {
-            double s = G[free_idx[i] + NW * free_idx[j]];
-            for (k = 0; k < j; ++k) {
-                s -= L[i][k] * L[j][k];
-            }
-            if (i == j) {
-                if (!(s > 0.0)) {
-                    return 1;
-                }
-                L[i][i] = sqrt(s);
-            } else {
-                L[i][j] = s / L[j][j];
-            }
-        }
-    }
-    for (i = 0; i < nf; ++i) {
-        double s = b[i];
-        for (k = 0; k < i; ++k) {
-            s -= L[i][k] * b[k];
-        }
-        b[i] = s / L[i][i];
-    }
-    for (i = nf - 1; i >= 0; --i) {
-        double s = b[i];
-        for (k = i + 1; k < nf; ++k) {
-            s -= L[k][i] * b[k];
-        }
-        b[i] = s / L[i][i];
-    }
-    return 0;
-}
+/* ---- exact projection onto the tension limits ------------------------------------------ */
+
 
 /* min 1/2 (t - tc)' G (t - tc) subject to lo <= t <= hi, G positive definite: primal active
  * set (exact; at most 2 NW + NW^2 iterations here). state: 0 free, -1 at lo, +1 at hi. */
@@ -436,7 +386,7 @@ static int box_qp(const double *G, const double *tc, double *t)
             }
             b[i] = s;
         }
-        if (nf > 0 && solve_free(G, free_idx, nf, b) != 0) {
+        if (nf > 0 && mpc_chol_solve(G, free_idx, nf, b, 1) != 0) {
             return 1;
         }
         for (i = 0; i < nf; ++i) {
@@ -523,7 +473,7 @@ static int project(const double *X, const double *Xd, const double *u0, const do
     ca_arg[2] = u0;
     ca_arg[3] = w;
     ca_res[0] = Tu;
-    if (wdpss_mpc_tu(ca_arg, ca_res, ca_iw, ca_w, 0) != 0 || invert(Tu, B) != 0) {
+    if (wdpss_mpc_tu(ca_arg, ca_res, ca_iw, ca_w, 0) != 0 || mpc_invert(Tu, B) != 0) {
         return 1;
     }
     /* in tension space, t = t0 + Tu du: min |B (t - tc)|^2 over the box, tc = t0 + Tu du */
@@ -572,6 +522,17 @@ static int project(const double *X, const double *Xd, const double *u0, const do
 }
 
 /* ---- API -------------------------------------------------------------------------------- */
+#if MPC_STEP_QP_RICCATI
+int mpc_step_set_max_iter(long max_iter)
+{
+    if (max_iter < 1 || max_iter > 1000000) {
+        return MPC_STEP_BAD_INPUT;
+    }
+    lqp_max_iter = (int)max_iter;
+    return MPC_STEP_OK;
+}
+#endif
+
 int mpc_step_init(const double *table, long n_grid)
 {
     int i;
@@ -584,6 +545,9 @@ int mpc_step_init(const double *table, long n_grid)
     ref_table = table;
     j_matrix = -1;
     have_z = 0;
+#if MPC_STEP_QP_RICCATI
+    mpc_lqp_reset();
+#endif
     for (i = 0; i < H; ++i) {
         ev_key[i] = -1;
     }
@@ -593,14 +557,69 @@ int mpc_step_init(const double *table, long n_grid)
     return MPC_STEP_OK;
 }
 
+#if !MPC_STEP_QP_RICCATI
+/* OSQP: update l, u (and A on a refresh), warm start, solve; du = du_0 of its solution (or
+ * the LQR law when it has no finite iterate). Returns 1 on an update error. */
+static int osqp_step(const double *dx0, int refresh, double *du, int *solved,
+                     int *finite_out, int *qp_status, int *iterations)
+{
+    OSQPSolver *s = &wdpss_mpc_solver;
+    int i, k, finite_z;
+    if (osqp_update_data_vec(s, OSQP_NULL, lb, ub) != 0) {
+        return 1;
+    }
+    if (refresh && osqp_update_data_mat(s, OSQP_NULL, OSQP_NULL, 0, Ax, OSQP_NULL,
+                                        MPC_STEP_NNZ_A) != 0) {
+        return 1;
+    }
+    if (have_z) {
+        shift();
+        osqp_warm_start(s, wx, wy);
+    }
+    osqp_solve(s);
+    finite_z = 1;
+    for (i = 0; i < NZ; ++i) {
+        if (!isfinite((double)s->solution->x[i])) {
+            finite_z = 0;
+        }
+    }
+    if (finite_z) {
+        for (i = 0; i < NZ; ++i) {
+            z_prev[i] = s->solution->x[i];
+        }
+        for (i = 0; i < NC; ++i) {
+            y_prev[i] = s->solution->y[i];
+        }
+        have_z = 1;
+        for (i = 0; i < NW; ++i) {
+            du[i] = (double)z_prev[MPC_STEP_DU0 + i];
+        }
+    } else {
+        /* LQR law du = -K dx_0 */
+        for (i = 0; i < NW; ++i) {
+            double sum = 0.0;
+            for (k = 0; k < 12; ++k) {
+                sum += mpc_step_K_lqr[12 * i + k] * dx0[k];
+            }
+            du[i] = -sum;
+        }
+        have_z = 0;
+    }
+    *solved = s->info->status_val == OSQP_SOLVED && finite_z;
+    *finite_out = finite_z;
+    *qp_status = (int)s->info->status_val;
+    *iterations = (int)s->info->iter;
+    return 0;
+}
+#endif
+
 int mpc_step(double t, const double X[6], const double Xd[6], const double w[6],
              double tau[MPC_STEP_N_WIRES], mpc_step_info *info)
 {
-    OSQPSolver *s = &wdpss_mpc_solver;
     double dx0[12], f0[6], t0[NW], du[NW];
     const double *u0;
     long j;
-    int i, k, refresh, rc = 0, solved, finite_z;
+    int i, k, refresh, rc = 0, solved, finite_z, qp_status, iterations;
     if (info != NULL) {
         memset(info, 0, sizeof *info);
         info->bad_field = MPC_STEP_FIELD_NONE;
@@ -648,47 +667,23 @@ int mpc_step(double t, const double X[6], const double Xd[6], const double w[6],
     if (rc != 0) {
         return MPC_STEP_EVAL_ERROR;
     }
-    if (osqp_update_data_vec(s, OSQP_NULL, lb, ub) != 0) {
+#if MPC_STEP_QP_RICCATI
+    /* exact: Riccati passes over working sets; not converged: the last iterate's du_0 */
+    k = mpc_lqp_solve(lb, ub, lqp_max_iter, du, &iterations);
+    if (k < 0) {
         return MPC_STEP_EVAL_ERROR;
     }
-    if (refresh && osqp_update_data_mat(s, OSQP_NULL, OSQP_NULL, 0, Ax, OSQP_NULL,
-                                        MPC_STEP_NNZ_A) != 0) {
+    solved = k == 1;
+    qp_status = solved ? 1 : 2;
+    finite_z = all_finite(du, NW);
+    if (!finite_z) {
         return MPC_STEP_EVAL_ERROR;
     }
-    if (have_z) {
-        shift();
-        osqp_warm_start(s, wx, wy);
+#else
+    if (osqp_step(dx0, refresh, du, &solved, &finite_z, &qp_status, &iterations) != 0) {
+        return MPC_STEP_EVAL_ERROR;
     }
-    osqp_solve(s);
-    finite_z = 1;
-    for (i = 0; i < NZ; ++i) {
-        if (!isfinite((double)s->solution->x[i])) {
-            finite_z = 0;
-        }
-    }
-    solved = s->info->status_val == OSQP_SOLVED && finite_z;
-    if (finite_z) {
-        for (i = 0; i < NZ; ++i) {
-            z_prev[i] = s->solution->x[i];
-        }
-        for (i = 0; i < NC; ++i) {
-            y_prev[i] = s->solution->y[i];
-        }
-        have_z = 1;
-        for (i = 0; i < NW; ++i) {
-            du[i] = (double)z_prev[MPC_STEP_DU0 + i];
-        }
-    } else {
-        /* LQR law du = -K dx_0 */
-        for (i = 0; i < NW; ++i) {
-            double sum = 0.0;
-            for (k = 0; k < 12; ++k) {
-                sum += mpc_step_K_lqr[12 * i + k] * dx0[k];
-            }
-            du[i] = -sum;
-        }
-        have_z = 0;
-    }
+#endif
     k = project(X, Xd, u0, w, t0, du);
     for (i = 0; i < NW; ++i) {
         tau[i] = u0[i] + du[i];
@@ -696,8 +691,8 @@ int mpc_step(double t, const double X[6], const double Xd[6], const double w[6],
     if (info != NULL) {
         info->grid_index = j;
         info->refreshed = refresh;
-        info->qp_status = (int)s->info->status_val;
-        info->iterations = (int)s->info->iter;
+        info->qp_status = qp_status;
+        info->iterations = iterations;
         info->used_lqr = !finite_z;
     }
     if (k != 0) {

@@ -13,7 +13,8 @@
  * (step_ns: wall-clock nanoseconds of the mpc_step call, CLOCK_MONOTONIC). A bad record (NaN,
  * a negative time) gives rc MPC_STEP_BAD_INPUT and bad_field, and the driver goes on.
  *   -e EPS        eps_abs = eps_rel = EPS (osqp_update_settings) before the first record
- *   -n MAX_ITER   max_iter = MAX_ITER, likewise
+ *                 (refused by a step generated with qp="riccati": it is exact)
+ *   -n MAX_ITER   max_iter = MAX_ITER, likewise (riccati: the cap on Riccati passes)
  * Built as mpc_step_driver_malloc, every malloc / calloc / realloc / free made inside mpc_step
  * is counted and reported on standard error ("records R allocations A"); a record whose time is
  * exactly -1e300 makes one malloc and one free there instead of a step (the counter's test).
@@ -26,8 +27,10 @@
 #include <time.h>
 
 #include "mpc_step.h"
+#if !MPC_STEP_QP_RICCATI
 #include "osqp.h"
 #include "wdpss_mpc_workspace.h"
+#endif
 
 static double table[(size_t)MPC_STEP_N_GRID * MPC_STEP_REF_COLS];
 static double rec[MPC_STEP_RECORD_IN];
@@ -96,6 +99,16 @@ int main(int argc, char **argv)
     if (path == NULL) {
         return usage(argv[0]);
     }
+#if MPC_STEP_QP_RICCATI
+    if (eps > 0) {
+        fprintf(stderr, "error: -e: the Riccati active-set solver has no tolerance\n");
+        return 2;
+    }
+    if (max_iter > 0 && mpc_step_set_max_iter(max_iter) != MPC_STEP_OK) {
+        fprintf(stderr, "error: max_iter %ld refused\n", max_iter);
+        return 2;
+    }
+#else
     if (eps > 0 || max_iter > 0) {
         OSQPSettings st = *wdpss_mpc_solver.settings;
         if (eps > 0) {
@@ -110,6 +123,7 @@ int main(int argc, char **argv)
             return 2;
         }
     }
+#endif
     if (load_table(path) != 0) {
         return 2;
     }
