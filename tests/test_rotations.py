@@ -148,3 +148,22 @@ def test_attack_angle_is_the_aero_models_alpha():
     pure = np.zeros((5, 3))
     pure[:, 1] = [-1.5, -0.5, 0.0, 0.7, math.pi / 2]
     np.testing.assert_allclose(rot.attack_angle(rot.rot_zyx_np(pure)), pure[:, 1], atol=1e-12)
+
+
+def test_euler_angle_distance_bounds_the_angle_and_is_exact_past_the_limit():
+    """Against scipy's magnitude of R_b^T R_a on 4000 random pairs (angles to +/-4 rad, so the
+    wrap is needed): with no limit the angle to 1e-12; with a limit, the answer is at least
+    the true angle, and it exceeds the limit exactly when the true angle does."""
+    rng = np.random.default_rng(8)
+    for k in range(4000):
+        a = rng.uniform(-4, 4, 3)
+        b = a + rng.normal(0, 10 ** rng.uniform(-4, 0.5), 3)
+        Ra = Rotation.from_euler("ZYX", a[::-1])
+        Rb = Rotation.from_euler("ZYX", b[::-1])
+        true = (Rb.inv() * Ra).magnitude()
+        assert rot.euler_angle_distance(a, b) == pytest.approx(true, abs=1e-12)
+        lim = float(rng.uniform(0, 1.5))
+        d = rot.euler_angle_distance(a, b, lim)
+        assert d >= true - 1e-12
+        if abs(true - lim) > 1e-9:
+            assert (d > lim) == (true > lim), (k, a, b, lim, d, true)

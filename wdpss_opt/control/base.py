@@ -32,11 +32,11 @@ from ..errors import InputError
 from ..evaluators import FastFunction
 from ..model import Robot
 from ..rotations import (
+    euler_angle_distance,
     euler_rate_map_dot_np,
     euler_rate_map_dot_sym,
     euler_rate_map_np,
     rot_zyx_np,
-    rotation_angle,
     so3_log_np,
     so3_log_sym,
 )
@@ -321,11 +321,7 @@ class Controller:
         lim_p, lim_a = self.error_limit
         x, xr = X.tolist(), Xr.tolist()  # six numbers: plain floats are ~20x faster than numpy
         dp = math.sqrt(sum((xr[i] - x[i]) ** 2 for i in range(3)))
-        # the SO(3) angle is at most the sum of the three Euler-angle differences (each factor
-        # of R = Rz Ry Rx is a rotation by that angle; the metric is bi-invariant)
-        da = sum(abs((x[i] - xr[i] + math.pi) % (2 * math.pi) - math.pi) for i in range(3, 6))
-        if da > lim_a:
-            da = float(rotation_angle(rot_zyx_np(Xr[3:]).T @ rot_zyx_np(X[3:])))
+        da = euler_angle_distance(x[3:], xr[3:], lim_a)
         if dp <= lim_p and da <= lim_a:
             return ""
         return (

@@ -712,7 +712,7 @@ class MPC(Controller):
         eq = np.concatenate([dv, self._dq[s]], axis=1).ravel()
         tl = (self._lo - tref).ravel()
         tu = (self._hi - tref).ravel()
-        return np.r_[dx0, eq, tl], np.r_[dx0, eq, tu]
+        return np.concatenate((dx0, eq, tl)), np.concatenate((dx0, eq, tu))
 
     def _discrete(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         dt = self.dt
@@ -832,7 +832,7 @@ class MPC(Controller):
         res = self._lqp.solve(x0, e, lt, ut, ws0, self.max_iter)
         self.iterations = res.iterations
         self._ws = res.ws
-        self._z = np.r_[res.x.ravel(), res.du.ravel()]
+        self._z = np.concatenate((res.x.ravel(), res.du.ravel()))
         self._y = None
         du, ok = self._project(X, Xd, j, t, res.du[0], t0)
         if res.converged:
@@ -920,7 +920,7 @@ class MPC(Controller):
         ten = y[_NX + _NX * H :].reshape(H, n)
         dyn = np.vstack([dyn[1:], dyn[-1:]])
         ten = np.vstack([ten[1:], ten[-1:]])
-        return np.r_[y[:_NX], dyn.ravel(), ten.ravel()]
+        return np.concatenate((y[:_NX], dyn.ravel(), ten.ravel()))
 
     def _shift(self, z: np.ndarray) -> np.ndarray:
         nxv, n = self._dims[2], self.n
@@ -928,7 +928,7 @@ class MPC(Controller):
         us = z[nxv:].reshape(-1, n)
         xs = np.vstack([xs[1:], xs[-1:]])
         us = np.vstack([us[1:], us[-1:]])
-        return np.r_[xs.ravel(), us.ravel()]
+        return np.concatenate((xs.ravel(), us.ravel()))
 
     # ------------------------------------------------------------------ the QP as data
     def qp_data(self, *, current: bool = False) -> QPData:

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import Robot
-from ..rotations import euler_rates_np, euler_zyx_from_matrix, rot_zyx_np, rotation_angle
+from ..rotations import euler_angle_distance, euler_rates_np, euler_zyx_from_matrix
 from ..signals import Controller, ControllerStatus, Load, Reference, as_load
 from .elastic import ElasticPlant
 from .events import contact_events
@@ -232,7 +232,7 @@ def simulate(
             )
             observe(t, *sens.measure_wires(tw, pl.x[18 : 18 + n]))
         p, R, v, om = pl.x[0:3].copy(), pl.R, pl.x[12:15].copy(), pl.x[15:18].copy()
-        X_true = np.r_[p, euler_zyx_from_matrix(R)]
+        X_true = np.concatenate((p, euler_zyx_from_matrix(R)))
         Xm, Xdm = sens.measure(p, R, v, om)
         c0 = time.perf_counter()
         tau = np.asarray(controller.step(t, Xm, Xdm), dtype=float)
@@ -261,7 +261,7 @@ def simulate(
             diverged_at, stop = t, "diverged: singular plant dynamics"
             break
         tau_prev, w_prev = tau, w
-        out["X"][k], out["twist"][k] = X_true, np.r_[v, om]
+        out["X"][k], out["twist"][k] = X_true, np.concatenate((v, om))
         out["X_ref"][k] = Xr
         out["tau"][k], out["tensions"][k], out["lo"][k], out["hi"][k] = tau, tens, lo, hi
         Rs[k] = R
@@ -325,12 +325,14 @@ def _elastic_info(pl: Plant | ElasticPlant) -> dict[str, Any]:
 
 def _plant_load(load: Load, t: float, X: np.ndarray, v: np.ndarray, om: np.ndarray) -> np.ndarray:
     """The load on the plant at its true pose and pose rate (Euler-angle rates from omega)."""
-    return np.asarray(load(t, X, np.r_[v, euler_rates_np(X[3:], om)]), dtype=float)
+    return np.asarray(load(t, X, np.concatenate((v, euler_rates_np(X[3:], om)))), dtype=float)
 
 
 def _diverged(X: np.ndarray, R: np.ndarray, X_ref: np.ndarray, limit: float) -> bool:
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(R))):
         return True
-    if np.linalg.norm(X[:3] - X_ref[:3]) > limit:
+    x, xr = X.tolist(), X_ref.tolist()  # six numbers: plain floats are ~20x faster than numpy
+    if math.sqrt(sum((x[i] - xr[i]) ** 2 for i in range(3))) > limit:
         return True
-    return float(rotation_angle(rot_zyx_np(X_ref[3:]).T @ R)) > limit
+    # X's angles are R's (euler_zyx_from_matrix): the bound, or the exact angle past it
+    return euler_angle_distance(x[3:], xr[3:], limit) > limit

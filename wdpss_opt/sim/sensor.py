@@ -85,8 +85,8 @@ class Sensor:
         if m.attitude_noise > 0:
             R = so3_exp_np(self.rng.normal(0.0, m.attitude_noise, 3)) @ R
         att = euler_zyx_from_matrix(R)
-        X = np.r_[p, att]
-        Xd = np.r_[v, euler_rates_np(att, omega)]
+        X = np.concatenate((p, att))
+        Xd = np.concatenate((v, euler_rates_np(att, omega)))
         if m.rate_noise[0] > 0:
             Xd[:3] += self.rng.normal(0.0, m.rate_noise[0], 3)
         if m.rate_noise[1] > 0:
