@@ -715,13 +715,9 @@ class MPC(Controller):
         return np.concatenate((dx0, eq, tl)), np.concatenate((dx0, eq, tu))
 
     def _discrete(self, j: int) -> tuple[np.ndarray, np.ndarray]:
-        dt = self.dt
-        Fq, Fqd, Fu = self._Fq[j], self._Fqd[j], self._Fu[j]
-        Av = np.hstack([dt * Fq, np.eye(6) + dt * Fqd])
-        Ad = np.vstack([np.hstack([np.eye(6), np.zeros((6, 6))]) + dt * Av, Av])
-        Bv = dt * Fu
-        Bd = np.vstack([dt * Bv, Bv])
-        return Ad, Bd
+        """Ad, Bd of the discrete model at grid j (the first stage of :meth:`_stages`)."""
+        Ad, Bd, _, _ = self._stages(j, 1)
+        return Ad[0], Bd[0]
 
     def _terminal_cost(self) -> np.ndarray:
         Ad, Bd = self._discrete(0)
@@ -796,11 +792,11 @@ class MPC(Controller):
         )
         return self._U[j] + du
 
-    def _stages(self, jm: int) -> tuple[np.ndarray, ...]:
-        """Stage matrices (Ad, Bd, C = [Tq Tqd], Tu) of the window starting at grid jm: the
-        blocks the constraint matrix holds (``_assemble``)."""
-        dt, s = self.dt, slice(jm, jm + self.H)
-        # _discrete's operations, all stages at once
+    def _stages(self, jm: int, count: int | None = None) -> tuple[np.ndarray, ...]:
+        """Stage matrices (Ad, Bd, C = [Tq Tqd], Tu) of ``count`` stages (default H) from grid
+        jm: the semi-implicit Euler rows of the constraint matrix (``_assemble``), ``dqd_k+1 =
+        Av x_k + Bv du_k``, ``dq_k+1 = dq_k + dt dqd_k+1``."""
+        dt, s = self.dt, slice(jm, jm + (self.H if count is None else count))
         Av = np.concatenate([dt * self._Fq[s], np.eye(6) + dt * self._Fqd[s]], axis=2)
         top = np.hstack([np.eye(6), np.zeros((6, 6))]) + dt * Av
         Bv = dt * self._Fu[s]
