@@ -195,7 +195,7 @@ def test_stuck_rule_reads_the_drum_equation_on_hand_made_measurements(robot):
     # no force the drum ignored (an impulse of 0.15 N s in that period, above STUCK_IMPULSE):
     # it runs free in the next period, L = L0 - tau t^2 / (2 m). No stuck winch.
     mon = FaultMonitor()
-    mon.reset(robot, ref, DT)
+    mon.reset(robot, DT)
     tau = np.full(8, 150.0)
     for k in range(40):
         t = tau.copy()

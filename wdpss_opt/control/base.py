@@ -186,7 +186,7 @@ class Controller:
         self._last_X = self._last_tau = None
         self._setup()
         if self.fault_monitor is not None:
-            self.fault_monitor.reset(model, reference, self.dt)
+            self.fault_monitor.reset(model, self.dt)
 
     # ------------------------------------------------------------------ wire faults
     @property
@@ -253,7 +253,7 @@ class Controller:
         d = np.max(np.abs(poses - stop.X1), axis=1)
         j = int(np.argmin(np.where(ok, d, np.inf)))
         stop = SafeStop(ref, t, poses[j], ramp, rate)
-        self._follow(stop)
+        self._set_reference(stop)
         return {"response": "safe-stop", "stop": stop.spec()}
 
     def _reconfigure(self) -> bool:
@@ -263,11 +263,6 @@ class Controller:
     def _set_reference(self, reference: Any) -> None:
         """Follow a new reference from now on (a safe stop)."""
         self.reference = reference
-
-    def _follow(self, reference: Any) -> None:
-        self._set_reference(reference)
-        if self.fault_monitor is not None:
-            self.fault_monitor.follow(reference)
 
     def set_status(self, status: ControllerStatus, detail: str = "") -> None:
         """Record the outcome of the current step (``detail``: why, with numbers)."""

@@ -118,10 +118,11 @@ class FaultMonitor:
         self.detections: list[tuple[int, str, float]] = []
         self._model = None
 
-    def reset(self, model: Any, reference: Any, dt: float) -> None:
-        """Start a run: the controller's model and reference and the control period (s)."""
+    def reset(self, model: Any, dt: float) -> None:
+        """Start a run: the controller's model and the control period (s). (The rules read the
+        measurements, the model's drums and the commands, never the reference.)"""
         n = model.n_wires
-        self._model, self._ref, self._dt = model, reference, float(dt)
+        self._model, self._dt = model, float(dt)
         self._tmin = np.asarray(model.tension_min, dtype=float)
         self._lengths = FastFunction(model.functions["lengths"])
         g = model.geometry
@@ -139,10 +140,6 @@ class FaultMonitor:
     def response_for(self, wire: int) -> str:
         """The response to a fault of ``wire`` (0-based)."""
         return self.responses.get(int(wire), self.response)
-
-    def follow(self, reference: Any) -> None:
-        """The controller follows a new reference (a safe stop)."""
-        self._ref = reference
 
     def update(
         self,
