@@ -226,11 +226,7 @@ def _setup_from(src: str, data: dict, sc: Any) -> TrackingSetup:
     uni = simd.get("unilateral", True)
     if not isinstance(uni, bool):
         raise _err(src, "simulation.unilateral", "must be true or false")
-    wires = simd.get("wires", "rigid")
-    if not isinstance(wires, str) or wires not in WIRES:
-        raise _err(
-            src, "simulation.wires", f"must be one of {', '.join(map(repr, WIRES))}, got {wires!r}"
-        )
+    wires = Fields(src, ScenarioError).choice("simulation.wires", simd.get("wires", "rigid"), WIRES)
     if wires == "elastic":
         if not uni:
             raise _err(
@@ -325,20 +321,9 @@ def _faults(
         ts = _num(src, f"{where}.time_s", t["time_s"], 0.0)
         if ts >= run_time:
             raise _err(src, f"{where}.time_s", f"{ts:g} s is beyond the run ({run_time:g} s)")
-        kind = t.get("kind", "break")
-        if kind not in FAULT_KINDS:
-            raise _err(
-                src,
-                f"{where}.kind",
-                f"must be one of {', '.join(map(repr, FAULT_KINDS))}, got {kind!r}",
-            )
-        resp = t.get("response", "auto")
-        if resp not in RESPONSES:
-            raise _err(
-                src,
-                f"{where}.response",
-                f"must be one of {', '.join(map(repr, RESPONSES))}, got {resp!r}",
-            )
+        fields = Fields(src, ScenarioError)
+        kind = fields.choice(f"{where}.kind", t.get("kind", "break"), FAULT_KINDS)
+        resp = fields.choice(f"{where}.response", t.get("response", "auto"), RESPONSES)
         faults.append(WireFault(w - 1, float(ts), kind))
         responses.append(resp)
     return tuple(faults), tuple(responses)
