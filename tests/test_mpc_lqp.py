@@ -70,7 +70,7 @@ def _reference_solution(qp) -> np.ndarray:
         tol_gap_rel=1e-12,
         tol_feas=1e-12,
     )
-    assert z is not None
+    assert z is not None, "Clarabel found no solution: the reference QP is missing"
     return z
 
 
