@@ -32,6 +32,11 @@ QP methods, each in C and in Python, the four passes interleaved: OSQP (ADMM) an
 Riccati + active-set solver (``MPC(qp="riccati")``, ``mpc_lqp.c``); the 0.3 ms aim of issue
 15 is judged on the faster C row.
 
+PD aim of issue 15 ("<= 1 us, 2.5 us today"), full run only: besides this run's wall time, the
+library of the tree the issue was written against is generated from the git history and timed
+alternately with today's by one driver (:mod:`benchmarks.pd_baseline`); the aim is judged at the
+issue's speed, 2.5 us x today / baseline.
+
     python -m benchmarks.bench_codegen [--quick]
 """
 
@@ -192,19 +197,23 @@ int main(int argc, char **argv)
 """
 
 
-def pd_step_instructions(robot: Robot, data: np.ndarray, cflags: str = "-O2") -> dict | None:
+def pd_step_instructions(
+    robot: Robot, data: np.ndarray, cflags: str = "-O2", lib: Path | None = None
+) -> dict | None:
     """Instructions per ``wdpss_pd_step`` call counted by callgrind over the records ``data``
-    (machine-independent, unlike wall times): the library built with ``cflags``; None when
-    valgrind is not installed. The command is in the result."""
+    (machine-independent, unlike wall times): the library generated for ``robot`` and built with
+    ``cflags``, or the one already built in ``lib`` (its ``libwdpss.a``); None when valgrind is
+    not installed. The command is in the result."""
     import shutil
 
     if shutil.which("valgrind") is None:
         return None
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        lib = tmp / "wdpss"
-        generate(robot, lib)
-        build(lib, ("libwdpss.a",), cflags=cflags)
+        if lib is None:
+            lib = tmp / "wdpss"
+            generate(robot, lib)
+            build(lib, ("libwdpss.a",), cflags=cflags)
         (tmp / "drv.c").write_text(_PD_COUNT_DRIVER)
         exe, rec = tmp / "drv", tmp / "data.bin"
         rec.write_bytes(np.ascontiguousarray(data[:1000]).tobytes())
@@ -585,6 +594,41 @@ def _baseline_of(label: str) -> str:
     return _PY_PD
 
 
+#: The row of the library issue 15 timed at 2.5 us (benchmarks.pd_baseline).
+_PD_BASE = "C PD step, the library issue 15 was set on"
+
+
+def _pd_baseline_rows(quick: bool, skipped: list) -> tuple[dict, dict | None]:
+    """The PD step of the tree issue 15 was written against, timed alternately with today's by
+    one driver (:func:`benchmarks.pd_baseline.compare`): its row and the comparison; nothing in
+    the quick run (left out, as rockit is: it builds a second library from the git history) or
+    where the baseline cannot be made (the reason goes to ``skipped``)."""
+    from benchmarks.pd_baseline import BaselineUnavailable, compare
+
+    if quick:
+        return {}, None
+    try:
+        res = compare(rounds=3)
+    except BaselineUnavailable as exc:
+        skipped.append(f"{_PD_BASE}: {exc}")
+        return {}, None
+    med, lo = res["baseline_ns"], res["baseline_fastest_ns"]
+    return {_PD_BASE: {"median": med, "min": lo, "max": med, "repeats": 3}}, res
+
+
+def _pd_issue_aim(res: dict | None) -> dict:
+    """Issue 15's PD aim as a ratio to its own baseline (see benchmarks.pd_baseline)."""
+    if res is None:
+        return {}
+    return {
+        "C PD step <= 1 us at the issue's speed (2.5 us x today / baseline, same run)": {
+            "target": 1.0,
+            "value": res["at_issue_speed_us"],
+            "met": res["met"],
+        }
+    }
+
+
 def run(quick: bool = False) -> dict:
     robot = Robot.from_file(GEOMETRY)
     n = 200 if quick else 1000
@@ -600,6 +644,8 @@ def run(quick: bool = False) -> dict:
     rows.update(mpc_rows)
     step_rows, step_extra = _mpc_step_rows(quick)
     rows.update(step_rows)
+    pd_rows, pd_base = _pd_baseline_rows(quick, skipped)
+    rows.update(pd_rows)
     baseline = _PY_PD
     baseline_of_row = {label: _baseline_of(label) for label in rows}
     for label, r in rows.items():
@@ -642,11 +688,12 @@ def run(quick: bool = False) -> dict:
                 "value": mpc_step_ms,
                 "met": bool(mpc_step_ms <= 0.3),
             },
-            "C PD step (law + exact v) <= 1 us (issue 15)": {
+            "C PD step (law + exact v) <= 1 us (issue 15), this run's wall time": {
                 "target": 1.0,
                 "value": pd_us,
                 "met": bool(pd_us <= 1.0),
             },
+            **_pd_issue_aim(pd_base),
         },
         "extra": {
             "baseline_of_row": baseline_of_row,
@@ -663,6 +710,7 @@ def run(quick: bool = False) -> dict:
             },
             "cflags": " ".join(CFLAGS),
             "pd_step_instructions": pd_count,
+            "pd_step_vs_issue15_baseline": pd_base,
             "mpc_qp": mpc_extra,
             "mpc_step": step_extra,
         },
