@@ -154,22 +154,30 @@ def test_break_rule_on_hand_made_measurements_and_paper_pd(robot):
     ]
 
 
+def _drum(L0: float, v0: float, f: float, m: float, b: float, dt: float) -> tuple[float, float]:
+    """Exact length (m) and speed (m/s) after ``dt`` of a drum ``m L'' = f - b L'`` from
+    (L0, v0) under the constant force f (N): the closed form, b >= 0."""
+    if b == 0.0:
+        return L0 + v0 * dt + f * dt**2 / (2 * m), v0 + f * dt / m
+    v_inf, e = f / b, math.expm1(-b * dt / m)
+    return L0 + v_inf * dt - (v0 - v_inf) * (m / b) * e, v_inf + (v0 - v_inf) * (1 + e)
+
+
 def test_stuck_rule_reads_the_drum_equation_on_hand_made_measurements(robot):
     """The stuck rule on measurements written by hand: a still drum whose load-cell tension
     equals the command (m L'' = t - tau - b L' holds: balanced, healthy) is never stuck, however
     long; a still drum pulled by F = t - tau = 8 N is stuck as soon as the impulse F dt k it
-    did not move under exceeds STUCK_IMPULSE (k = ceil(STUCK_IMPULSE / (F dt)) = 13 force
-    readings, each judged by the speed of the period after it, and the first reading gives
-    no speed: reading 15); a drum moving as that force makes it move (L' = F t / m) is not,
-    and neither is a still drum whose wire breaks (tension 0 at a reading, the drum free from
-    then on)."""
+    did not move under exceeds STUCK_IMPULSE (k = ceil(STUCK_IMPULSE / (F dt)) = 13 readings'
+    impulses, the first reading's judged with the speed of the period after it: reading 14);
+    and neither a still drum whose wire breaks (tension 0 at a reading, the drum free from then
+    on) nor a drum braked hard to rest by its command (at 500 Hz, 150 N: its last momentum,
+    0.15 N s, goes at the reading before the still spell) is stuck."""
     X = robot.home
     ref = Ramp(math.radians(-5), math.radians(5), 0.157, 0.3, X0=X)
-    m = robot.geometry.actuator_inertia[5]
     F = 8.0
     first = math.ceil(STUCK_IMPULSE / (F * DT))
     assert first > STUCK_PERIODS
-    for case in ("balanced", "pulled", "moving"):
+    for case in ("balanced", "pulled"):
         ctrl = make_controller("paper-pd")
         ctrl.fault_monitor = FaultMonitor()
         ctrl.reset(robot, ref, DT)
@@ -178,22 +186,19 @@ def test_stuck_rule_reads_the_drum_equation_on_hand_made_measurements(robot):
         for k in range(40):
             tau = ctrl.step(k * DT, X, np.zeros(6))
             t = tau.copy()
-            lw = lw0.copy()
             if case != "balanced":
                 t[5] += F
-            if case == "moving":  # L(t) = F t^2 / (2 m): the drum obeys its equation
-                lw[5] += F * ((k + 1) * DT) ** 2 / (2 * m)
-            ctrl.observe_wires((k + 1) * DT, t, lw)
+            ctrl.observe_wires((k + 1) * DT, t, lw0.copy())
             if ctrl.fault_log and found is None:
                 found = k + 1
         if case == "pulled":
-            assert found == first + 2 and ctrl.fault_log[0]["kind"] == "stuck", found
+            assert found == first + 1 and ctrl.fault_log[0]["kind"] == "stuck", found
             assert ctrl.fault_log[0]["wire"] == 6
         else:
             assert found is None, (case, ctrl.fault_log)
     # A still drum held at 150 N whose wire breaks at reading 20: the 150 N it loses there is
-    # no force the drum ignored (an impulse of 0.15 N s in that period, above STUCK_IMPULSE):
-    # it runs free in the next period, L = L0 - tau t^2 / (2 m). No stuck winch.
+    # no force the drum ignored: it runs free in the next period, L = L0 - tau t^2 / (2 m).
+    m, b = robot.geometry.actuator_inertia[5], robot.geometry.actuator_damping[5]
     mon = FaultMonitor()
     mon.reset(robot, DT)
     tau = np.full(8, 150.0)
@@ -205,6 +210,90 @@ def test_stuck_rule_reads_the_drum_equation_on_hand_made_measurements(robot):
             lw[5] -= tau[5] * ((k - 19) * DT) ** 2 / (2 * m)
         found = mon.update((k + 1) * DT, t, lw, None, None, tau)
         assert all(kind != "stuck" for _, kind in found), (k, found)
+    # Braked to rest: 0.3 m/s, then tau = t + 150 N for 5 periods of 2 ms (the exact drum
+    # motion, _drum), then balanced; the rule as it was (the impulse from the first still
+    # reading on) called this stuck at the first still period.
+    dt, t_wire = 2e-3, 50.0
+    mon.reset(robot, dt)
+    L, v = float(lw0[5]), 0.3
+    for k in range(60):
+        f = -150.0 if 10 <= k < 15 else 0.0
+        tau = np.full(8, t_wire)
+        tau[5] = t_wire - f + b * (v if k < 10 else 0.0)  # coasting at 0.3 m/s, braking, held
+        L, v = _drum(L, v, t_wire - tau[5], m, b, dt)
+        lw = lw0.copy()
+        lw[5] = L
+        found = mon.update((k + 1) * dt, np.full(8, t_wire), lw, None, None, tau)
+        assert found == [], (k, found)
+    assert abs(v) < 1e-12 and mon.detections == []
+
+
+def test_stuck_rule_is_not_fooled_by_load_cell_noise(robot, monkeypatch):
+    """Held at rest, balanced, with 2 N of white noise on every load cell for 3 s at 1 kHz: no
+    stuck winch (the impulse balance over STUCK_WINDOW: noise dt sigma sqrt(50) = 0.014 N s,
+    against 0.1 N s). The same readings judged over the whole still spell (the window made
+    longer than the run) add up to dt sigma sqrt(3000) = 0.11 N s and raise alarms: the window
+    is what keeps them away. A drum pulled by 8 N in the same noise is still found, at reading
+    14 (noise-free: 14)."""
+    from wdpss_opt.control import faults
+
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0.0, 2.0, (3000, 8))
+    lw = robot.call("lengths", robot.home)[0].copy()
+    tau = np.full(8, 100.0)
+
+    def run(pull: float) -> list:
+        mon = FaultMonitor()
+        mon.reset(robot, DT)
+        for k in range(3000):
+            t = tau + noise[k]
+            t[2] += pull
+            mon.update((k + 1) * DT, t, lw, None, None, tau)
+        return mon.detections
+
+    assert run(0.0) == []
+    pulled = run(8.0)
+    assert pulled[0][:2] == (2, "stuck") and pulled[0][2] == pytest.approx(14 * DT, abs=2 * DT)
+    monkeypatch.setattr(faults, "STUCK_WINDOW", 10.0)
+    assert len(run(0.0)) > 0
+
+
+def test_break_rule_edges_and_bad_measurements(robot):
+    """With tension_min = 0 a break is still found (the threshold's floor, BREAK_TENSION_FLOOR,
+    0.5 N: 0.5 tension_min alone would ask for a negative reading); BREAK_PERIODS means
+    consecutive *checked* periods (an unchecked one, planned None, restarts the count); bad
+    measurements raise InputError naming the argument."""
+    import types
+
+    from wdpss_opt.control.faults import BREAK_TENSION_FLOOR
+    from wdpss_opt.errors import InputError
+
+    X = robot.home
+    lw = robot.call("lengths", X)[0].copy()
+    lw[3] -= 2 * BREAK_GAP
+    t = np.full(8, 50.0)
+    t[3] = 0.0
+    zero_min = types.SimpleNamespace(
+        n_wires=8, tension_min=np.zeros(8), functions=robot.functions, geometry=robot.geometry
+    )
+    planned = np.full(8, 50.0)
+    for model, expected in ((zero_min, 3), (robot, 3)):
+        mon = FaultMonitor()
+        mon.reset(model, DT)
+        hits = [bool(mon.update(k * DT, t, lw, planned, X)) for k in range(1, 6)]
+        assert hits.index(True) + 1 == expected, hits
+    assert BREAK_TENSION_FLOOR == 0.5
+    mon = FaultMonitor()
+    mon.reset(robot, DT)
+    seq = [planned, planned, None, planned, planned, planned]
+    hits = [bool(mon.update(k * DT, t, lw, p, X)) for k, p in enumerate(seq, 1)]
+    assert hits == [False, False, False, False, False, True]
+    with pytest.raises(InputError, match="tensions must be 8 finite"):
+        mon.update(1.0, t[:7], lw, planned, X)
+    with pytest.raises(InputError, match="drum_lengths .*non-finite"):
+        mon.update(1.0, t, np.full(8, np.nan), planned, X)
+    with pytest.raises(InputError, match="dt must be"):
+        mon.reset(robot, 0.0)
 
 
 @pytest.mark.parametrize(

@@ -6,31 +6,44 @@ wire, handed to ``controller.observe_wires(t, tensions, drum_lengths)`` before e
 
 Detection (:class:`FaultMonitor`), per wire, with the documented constants below:
 
-* **break**: the measured tension is below :data:`BREAK_TENSION_FRACTION` times the wire's
-  ``tension_min`` while the controller's last planned tension for it exceeds ``tension_min``,
-  *and* the drum has reeled in more than :data:`BREAK_GAP` beyond the wire's geometric length
-  at the measured pose (``l_i(X) - lw_i > BREAK_GAP``), for :data:`BREAK_PERIODS` consecutive
-  control periods. A tension near 0 alone is not a break: a healthy wire can go slack for a
-  few ms (the elastic plant's CTC run does); but a slack wire has ``lw_i >= l_i`` (wire lying
-  slack; an elastic wire under less than 1 N is stretched by less than 0.1 mm), while a broken
-  wire's drum, driven by the motor force alone, reels in past the joint. The delay is the time
-  the drum takes to reel in ``BREAK_GAP`` (about ``sqrt(2 BREAK_GAP m_i / tau_i)``, ~10 ms on
-  the paper rig at 100 N, less when the model falls away from the drum) plus
-  ``BREAK_PERIODS - 1`` periods.
-* **stuck**: the drum is still (measured speed ``|lw_k - lw_{k-1}| / dt`` below
+* **break**: the measured tension is below the wire's break threshold,
+  :data:`BREAK_TENSION_FRACTION` times its ``tension_min`` but at least
+  :data:`BREAK_TENSION_FLOOR` (so that a rig with ``tension_min = 0`` still has one), while the
+  controller's last planned tension for it is at least twice that threshold, *and* the drum has
+  reeled in more than :data:`BREAK_GAP` beyond the wire's geometric length at the measured pose
+  (``l_i(X) - lw_i > BREAK_GAP``), for :data:`BREAK_PERIODS` consecutive checked control periods
+  (a period the controller could not plan restarts the count). A tension near 0 alone is not a
+  break: a healthy wire can go slack for a few ms (the elastic plant's CTC run does); but a slack
+  wire has ``lw_i >= l_i`` (wire lying slack; an elastic wire under less than 1 N is stretched by
+  less than 0.1 mm), while a broken wire's drum, driven by the motor force alone, reels in past
+  the joint. The delay is the time the drum takes to reel in ``BREAK_GAP`` (about ``sqrt(2
+  BREAK_GAP m_i / tau_i)``, ~10 ms on the paper rig at 100 N, less when the model falls away from
+  the drum) plus ``BREAK_PERIODS - 1`` periods.
+* **stuck**: the drum is still (measured speed ``v_k = (lw_k - lw_{k-1}) / dt`` below
   :data:`STUCK_MAX_SPEED`) for at least :data:`STUCK_PERIODS` consecutive periods *and* its own
   equation of motion, ``m_i L_ddot_i = t_i - tau_i - b_i L_dot_i`` (the drum's inertia and
-  friction of the controller's model, the load cell's tension, the controller's last command),
-  has stopped holding: the impulse the forces gave the drum since it stopped, ``sum dt (t_i -
-  tau_i - b_i v_i)`` up to the previous reading (a force read now moves the drum in the next
-  period), differs from the momentum it gained, ``m_i (v_now - v_before)`` (``v_before`` the
-  speed before the still periods began), by more than :data:`STUCK_IMPULSE`. A healthy drum
-  obeys that equation whatever the tracking error (a lagging controller's drums are still
-  and balanced, not stuck); a held drum stops with the impulse ``m_i v_before`` at once, or,
-  held at rest, collects ``|t_i - tau_i| dt`` per period as soon as the command pulls on it. A
-  drum held at rest with the forces balanced is not found (nothing tells it from a healthy one,
-  and nothing moves it). Rigid plant: the tension measured at period k is the one under the
-  command of period k-1, as the rectangle rule needs.
+  friction of the controller's model, the load cell's tension, the controller's commands), has
+  stopped holding over the last :data:`STUCK_WINDOW` s of the still spell (or the whole spell,
+  when shorter). The discrete form compares mean speeds of consecutive periods: with the command
+  ``tau_{k-1}`` held over period k-1 -> k and ``tau_k`` over k -> k+1, the triangle-weighted
+  mean of the drum's acceleration about reading k gives, exactly when the tension is linear
+  over the two periods,
+
+      m_i (v_{k+1} - v_k) = dt (t_k - (tau_{k-1} + tau_k) / 2 - b_i (v_k + v_{k+1}) / 2),
+
+  so the momentum ``m_i (v_n - v_a)`` a drum gains from period a to period n equals the sum of
+  those impulses over the readings a .. n-1 (the reading before a still spell starts included:
+  that is when its last momentum went). A drum is off its equation when the two differ by more
+  than :data:`STUCK_IMPULSE`. A healthy drum obeys it whatever the tracking error (a lagging
+  controller's drums are still and balanced, not stuck; a drum braked hard to rest is not stuck);
+  a held drum stops with the impulse ``m_i v`` at once, or, held at rest, collects
+  ``|t_i - tau_i| dt`` per period as soon as the command pulls on it (found when that force
+  exceeds ``STUCK_IMPULSE / STUCK_WINDOW``, 2 N). The window keeps load-cell noise from adding up:
+  over a still spell of N periods white noise of sigma N would reach ``dt sigma sqrt(N)``, over
+  the window only ``dt sigma sqrt(STUCK_WINDOW / dt)`` (0.014 N s at 2 N and 1 kHz). A drum held
+  at rest with the forces balanced is not found (nothing tells it from a healthy one, and
+  nothing moves it). Before the first reading the drum is taken to be at rest; before the first
+  command, the command is taken to be the first one.
 
 Reconfiguration (:meth:`wdpss_opt.control.base.Controller.observe_wires`): the failed wire's
 tension bounds become [0, 0] in the controller's distribution / QP and its command is no longer
@@ -61,12 +74,14 @@ from ..scenario import ramp_motion
 __all__ = [
     "BREAK_GAP",
     "BREAK_PERIODS",
+    "BREAK_TENSION_FLOOR",
     "BREAK_TENSION_FRACTION",
     "CHECK_STEP",
     "RESPONSES",
     "STUCK_IMPULSE",
     "STUCK_MAX_SPEED",
     "STUCK_PERIODS",
+    "STUCK_WINDOW",
     "FaultMonitor",
     "SafeStop",
     "feasible_along",
@@ -74,8 +89,10 @@ __all__ = [
     "limits_without",
 ]
 
-#: A break: measured tension below this fraction of tension_min ...
+#: A break: measured tension below this fraction of tension_min (N), but at least
+#: BREAK_TENSION_FLOOR ...
 BREAK_TENSION_FRACTION = 0.5
+BREAK_TENSION_FLOOR = 0.5
 #: ... and the drum reeled in this far (m) beyond the wire's geometric length ...
 BREAK_GAP = 1e-3
 #: ... for this many consecutive control periods.
@@ -84,8 +101,10 @@ BREAK_PERIODS = 3
 STUCK_MAX_SPEED = 2e-3
 #: ... for at least this many consecutive control periods ...
 STUCK_PERIODS = 3
-#: ... and its equation of motion off by this impulse (N s; 2 cm/s on the paper's 5 kg drums).
+#: ... and its equation of motion off by this impulse (N s; 2 cm/s on the paper's 5 kg drums) ...
 STUCK_IMPULSE = 0.1
+#: ... over at most this much of the still spell (s): the window of the impulse balance.
+STUCK_WINDOW = 0.05
 #: Spacing (s) of the reference samples checked for a hold and for holdable attitudes.
 CHECK_STEP = 0.05
 #: What a controller does after a detection.
@@ -121,18 +140,31 @@ class FaultMonitor:
     def reset(self, model: Any, dt: float) -> None:
         """Start a run: the controller's model and the control period (s). (The rules read the
         measurements, the model's drums and the commands, never the reference.)"""
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise InputError(f"FaultMonitor.reset: dt must be a finite period > 0 s, got {dt!r}")
         n = model.n_wires
-        self._model, self._dt = model, float(dt)
-        self._tmin = np.asarray(model.tension_min, dtype=float)
+        self._model, self._dt, self._n = model, dt, n
+        tmin = np.asarray(model.tension_min, dtype=float)
+        self._t_break = np.maximum(BREAK_TENSION_FRACTION * tmin, BREAK_TENSION_FLOOR)
         self._lengths = FastFunction(model.functions["lengths"])
         g = model.geometry
         self._m = np.asarray(g.actuator_inertia, dtype=float)
         self._b = np.asarray(g.actuator_damping, dtype=float)
         self._low = np.zeros(n, dtype=int)
         self._still = np.zeros(n, dtype=int)
-        self._impulse = np.zeros(n)  # sum dt (t - tau - b v) over the still periods (N s)
-        self._v_before = np.zeros(n)  # drum speed before the still periods began (m/s)
+        # the impulse balance (module docstring): S = the sum of the readings' impulses so far,
+        # D_k = S_k - m v_k after reading k; D over the last `window` readings in a ring, and
+        # D_{s-1} of the reading before the current still spell began
+        self._window = max(1, round(STUCK_WINDOW / dt))
+        self._S = np.zeros(n)
+        self._D_ring = np.zeros((self._window, n))
+        self._ring_pos = 0
+        self._D_prev = np.zeros(n)  # the drum at rest before the first reading
+        self._D_base = np.zeros(n)
         self._v_prev = np.zeros(n)
+        self._t_prev: np.ndarray | None = None
+        self._tau_prev: np.ndarray | None = None
         self._lw_prev: np.ndarray | None = None
         self.failed = np.zeros(n, dtype=bool)
         self.detections = []
@@ -140,6 +172,19 @@ class FaultMonitor:
     def response_for(self, wire: int) -> str:
         """The response to a fault of ``wire`` (0-based)."""
         return self.responses.get(int(wire), self.response)
+
+    def _vector(self, name: str, value, may_be_none: bool = False) -> np.ndarray | None:
+        """``value`` as a finite (n,) float array, or InputError naming ``name``."""
+        if value is None and may_be_none:
+            return None
+        a = np.asarray(value, dtype=float)
+        size = 6 if name == "X" else self._n
+        if a.shape != (size,) or not np.all(np.isfinite(a)):
+            raise InputError(
+                f"FaultMonitor.update: {name} must be {size} finite numbers, got shape "
+                f"{a.shape}{'' if np.all(np.isfinite(a)) else ' with a non-finite value'}"
+            )
+        return a
 
     def update(
         self,
@@ -153,45 +198,60 @@ class FaultMonitor:
         """One period's measurements (N, m), the controller's last planned tensions (N), its
         last measured pose and its last command ``tau`` (N, applied over the period these
         measurements end; None before its first step); returns the new detections
-        ``(wire, kind)``."""
+        ``(wire, kind)``. InputError for arrays of the wrong size or with a non-finite value."""
         if self._model is None:
             raise InputError("FaultMonitor.update called before reset")
-        t_meas = np.asarray(tensions, dtype=float)
-        lw = np.asarray(drum_lengths, dtype=float)
+        t_meas = self._vector("tensions", tensions)
+        lw = self._vector("drum_lengths", drum_lengths)
+        planned = self._vector("planned", planned, may_be_none=True)
+        X = self._vector("X", X, may_be_none=True)
+        tau = self._vector("tau", tau, may_be_none=True)
         new: list[tuple[int, str]] = []
         if planned is not None and X is not None:
-            low = (t_meas < BREAK_TENSION_FRACTION * self._tmin) & (planned > self._tmin)
+            low = (t_meas < self._t_break) & (planned >= 2.0 * self._t_break)
             low &= self._lengths(X)[0] - lw > BREAK_GAP
             self._low = np.where(low & ~self.failed, self._low + 1, 0)
             for i in np.nonzero(self._low >= BREAK_PERIODS)[0]:
                 new.append((int(i), "break"))
-        if self._lw_prev is not None and tau is not None:
-            for i in self._stuck(t_meas, (lw - self._lw_prev) / self._dt, tau):
-                if all(i != j for j, _ in new):
-                    new.append((int(i), "stuck"))
-        self._lw_prev = lw.copy()
+        else:  # an unchecked period: "consecutive" starts again
+            self._low[:] = 0
+        for i in self._stuck(t_meas, lw, tau):
+            if all(i != j for j, _ in new):
+                new.append((int(i), "stuck"))
         for i, kind in new:
             self.failed[i] = True
             self.detections.append((i, kind, float(t)))
         return new
 
-    def _stuck(self, t_meas: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    def _stuck(self, t_meas: np.ndarray, lw: np.ndarray, tau: np.ndarray | None) -> np.ndarray:
         """Wires whose drum is still and off its equation of motion (module docstring).
 
-        ``v``: the mean drum speeds over the period that just ended, ``t_meas`` the tensions at
-        its end, ``tau`` its command. A force read now shows in the drum's motion only in the
-        next period, so the impulse compared with the momentum is the one up to the previous
-        reading (a wire breaking at a reading is not a drum that did not respond)."""
-        still = (np.abs(v) < STUCK_MAX_SPEED) & ~self.failed
-        start = still & (self._still == 0)
-        self._v_before = np.where(start, self._v_prev, self._v_before)
-        self._still = np.where(still, self._still + 1, 0)
-        imp = np.where(start, 0.0, self._impulse)
-        off = np.abs(imp - self._m * (v - self._v_before)) > STUCK_IMPULSE
-        force = t_meas - np.asarray(tau, dtype=float) - self._b * v
-        self._impulse = np.where(still, imp + self._dt * force, 0.0)
-        self._v_prev = v
-        return np.nonzero(off & (self._still >= STUCK_PERIODS))[0]
+        Reading n: ``t_meas`` = t_n, ``lw`` = lw_n, ``tau`` = tau_{n-1} (the command over the
+        period that just ended). The impulse of reading n-1 needs tau_{n-2}, tau_{n-1}, v_{n-1}
+        and v_n, so it is added now; D_n = S_n - m v_n, and the balance over periods a .. n is
+        D_n - D_a."""
+        v = np.zeros(self._n) if self._lw_prev is None else (lw - self._lw_prev) / self._dt
+        if tau is not None and self._t_prev is not None:
+            tau_before = tau if self._tau_prev is None else self._tau_prev
+            force = self._t_prev - 0.5 * (tau_before + tau) - 0.5 * self._b * (self._v_prev + v)
+            self._S = self._S + self._dt * force
+        D = self._S - self._m * v
+        found = np.zeros(0, dtype=int)
+        if self._lw_prev is not None and tau is not None:
+            still = (np.abs(v) < STUCK_MAX_SPEED) & ~self.failed
+            self._D_base = np.where(still & (self._still == 0), self._D_prev, self._D_base)
+            self._still = np.where(still, self._still + 1, 0)
+            # D of `window` readings ago while the spell is that long, else D before it began
+            old = np.where(self._still >= self._window, self._D_ring[self._ring_pos], self._D_base)
+            off = np.abs(D - old) > STUCK_IMPULSE
+            found = np.nonzero(off & (self._still >= STUCK_PERIODS))[0]
+        self._D_ring[self._ring_pos] = D
+        self._ring_pos = (self._ring_pos + 1) % self._window
+        self._D_prev, self._v_prev, self._lw_prev = D, v, lw.copy()
+        self._t_prev = t_meas.copy()
+        if tau is not None:
+            self._tau_prev = tau.copy()
+        return found
 
 
 # ------------------------------------------------------------------------ feasibility checks
