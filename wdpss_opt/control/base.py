@@ -41,6 +41,7 @@ from ..rotations import (
     so3_log_sym,
 )
 from ..signals import ControllerStatus, as_load
+from .faults import limits_without
 
 __all__ = [
     "DEFAULT_ERROR_LIMIT",
@@ -358,12 +359,11 @@ class Distributor:
     ) -> None:
         self.robot = robot
         self.n = n = robot.n_wires
-        self.lo = np.asarray(robot.tension_min, dtype=float) + margin
-        self.hi = np.asarray(robot.tension_max, dtype=float) - margin
-        if np.any(self.lo >= self.hi):
+        lo, hi = limits_without(robot, (), margin)
+        if np.any(lo >= hi):
             raise InputError(f"Distributor: margin {margin} N leaves no room between the limits")
         failed = sorted(int(i) for i in failed)  # failed wires: bounds [0, 0]
-        self.lo[failed] = self.hi[failed] = 0.0
+        self.lo, self.hi = limits_without(robot, failed, margin)
         self.t_ref = 0.5 * (self.lo + self.hi) if t_ref is None else np.array(t_ref, float)
         if failed and self.t_ref.shape == (n,):
             self.t_ref[failed] = 0.0

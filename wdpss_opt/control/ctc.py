@@ -36,6 +36,7 @@ from .base import (
     reference_inverse_many,
     twist_reference,
 )
+from .faults import limits_without
 
 __all__ = ["ComputedTorque", "FeedForward", "reference_actuation"]
 
@@ -135,13 +136,8 @@ def reference_actuation_many(
     if tau is not None:
         return np.asarray(tau, dtype=float), np.ones(times.size, dtype=bool)
     w_wires, f_act, A = reference_inverse_many(model, times, Xr, Xdr, Xddr, load)
-    t_min = np.asarray(model.tension_min) + margin
-    t_max = np.asarray(model.tension_max) - margin
-    solver = default_solver(model)
-    if len(failed):
-        t_min, t_max = t_min.astype(float), t_max.astype(float)
-        t_min[list(failed)] = t_max[list(failed)] = 0.0
-        solver = "osqp"
+    t_min, t_max = limits_without(model, failed, margin)
+    solver = "osqp" if len(failed) else default_solver(model)
     batch = distribute_many(
         model,
         Xr,
