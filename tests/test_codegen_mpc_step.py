@@ -362,3 +362,87 @@ def test_riccati_step_does_not_allocate(gen_lqp):
         check=True,
     )
     assert proc.stderr.decode().strip() == "records 40 allocations 0"
+
+
+def test_riccati_constants_have_one_home(gen_lqp):
+    """The MPC_LQP_* constants of mpc_lqp.c are written into mpc_step_config.h from
+    wdpss_opt.control.lqp (equal to the Python values), and mpc_lqp.h has no literal."""
+    import re
+
+    from wdpss_opt.control import lqp
+
+    cfg = (gen_lqp.folder / "mpc_step_config.h").read_text()
+    found = dict(re.findall(r"#define (MPC_LQP_\w+) (\S+)", cfg))
+    assert float(found["MPC_LQP_TU_COND_MAX"]) == lqp.TU_COND_MAX
+    assert float(found["MPC_LQP_KKT_TOL"]) == lqp.KKT_TOL
+    assert int(found["MPC_LQP_HISTORY"]) == lqp.HISTORY
+    assert int(found["MPC_LQP_PDAS_PASSES"]) == lqp.PDAS_PASSES
+    header = (gen_lqp.folder / "mpc_lqp.h").read_text()
+    assert not re.search(r"#define MPC_LQP_(TU_COND_MAX|KKT_TOL|HISTORY|PDAS_PASSES)\b", header)
+
+
+_STUB_LQP = r"""
+#include "mpc_lqp.h"
+int calls = 0; /* set_stages: 1st fails (singular Tu), then OK; solve: 1st not PD, then 1 */
+static int solves = 0;
+void mpc_lqp_reset(void) {}
+int mpc_lqp_set_stages(const double *const lin[MPC_STEP_HORIZON])
+{
+    (void)lin;
+    return ++calls == 1 ? MPC_LQP_SINGULAR_TU : 0;
+}
+int mpc_lqp_solve(const double *lb, const double *ub, int max_iter,
+                  double du0[MPC_STEP_N_WIRES], int *iterations)
+{
+    int i;
+    (void)lb; (void)ub; (void)max_iter;
+    for (i = 0; i < MPC_STEP_N_WIRES; ++i) du0[i] = 0.0;
+    *iterations = 3;
+    return ++solves == 1 ? MPC_LQP_NOT_PD : 1;
+}
+"""
+_STUB_MAIN = r"""
+#include <stdio.h>
+#include "mpc_step.h"
+extern int calls;
+static double table[MPC_STEP_N_GRID * MPC_STEP_REF_COLS];
+int main(int argc, char **argv)
+{
+    FILE *f = fopen(argv[1], "rb");
+    mpc_step_info info;
+    double tau[MPC_STEP_N_WIRES], w[6] = {0};
+    int i, rc;
+    if (argc < 2 || f == NULL || fread(table, sizeof table, 1, f) != 1) return 3;
+    fclose(f);
+    if (mpc_step_init(table, MPC_STEP_N_GRID) != MPC_STEP_OK) return 4;
+    for (i = 0; i < 3; ++i) {
+        const double *row = table + i * MPC_STEP_REF_COLS;
+        rc = mpc_step(i * mpc_step_dt, row, row + 6, w, tau, &info);
+        printf("%d %d %d %d\n", rc, info.qp_status, info.refreshed, calls);
+    }
+    return 0;
+}
+"""
+
+
+def test_riccati_step_passes_the_solver_codes_through(gen_lqp, tmp_path):
+    """mpc_step.c with mpc_lqp replaced by a stub (set_stages fails once with a singular Tu,
+    the first solve reports Huu not PD): the step returns MPC_STEP_EVAL_ERROR with the
+    solver's own code in info.qp_status (-1, then -2), the failed refresh is retried on the
+    next period (set_stages called again), then a normal step (not refreshed: lin_every)."""
+    (tmp_path / "stub_lqp.c").write_text(_STUB_LQP)
+    (tmp_path / "main.c").write_text(_STUB_MAIN)
+    objs = [
+        str(gen_lqp.folder / f"{n}.o")
+        for n in ("mpc_step", "mpc_step_data", "mpc_step_model", "mpc_step_lin")
+    ]
+    cmd = ["cc", "-std=c99", "-Wall", "-Werror", f"-I{gen_lqp.folder}", "-o", "stub"]
+    subprocess.run([*cmd, "main.c", "stub_lqp.c", *objs, "-lm"], cwd=tmp_path, check=True)
+    out = subprocess.run(
+        [str(tmp_path / "stub"), str(gen_lqp.res.table)], capture_output=True, text=True, check=True
+    ).stdout.split("\n")
+    rows = [list(map(int, line.split())) for line in out if line]
+    assert rows[0] == [-2, -1, 0, 1]  # EVAL_ERROR, MPC_LQP_SINGULAR_TU, set_stages once
+    assert rows[1] == [-2, -2, 0, 2]  # refresh retried (2nd call), solve: MPC_LQP_NOT_PD
+    refreshed = int(gen_lqp.mpc.lin_every == 1)
+    assert rows[2][0] in (0, 2) and rows[2][1:] == [1, refreshed, 2 + refreshed]

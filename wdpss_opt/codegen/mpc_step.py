@@ -52,6 +52,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..control import lqp
 from ..control.base import Controller
 from ..control.mpc import MPC, _functions
 from ..errors import InputError
@@ -148,6 +149,18 @@ def _int_array(values: np.ndarray) -> str:
     return "{\n" + "\n".join(lines + [cur]) + "\n}"
 
 
+def lqp_defines() -> list[str]:
+    """The ``MPC_LQP_*`` constants mpc_lqp.c needs, from :mod:`wdpss_opt.control.lqp` (their
+    one home): Tu's condition-number cap, the KKT tolerance, the cycle check's history and
+    the primal-dual passes before single pivots."""
+    return [
+        f"#define MPC_LQP_TU_COND_MAX {float(lqp.TU_COND_MAX)!r}  /* 1-norm cond(Tu) cap */",
+        f"#define MPC_LQP_KKT_TOL {float(lqp.KKT_TOL)!r}  /* relative KKT tolerance */",
+        f"#define MPC_LQP_HISTORY {int(lqp.HISTORY)}  /* working sets for the cycle check */",
+        f"#define MPC_LQP_PDAS_PASSES {int(lqp.PDAS_PASSES)}  /* then single pivots */",
+    ]
+
+
 def _config_header(mpc: MPC, qp, n_grid: int, settings: dict[str, Any]) -> str:
     g = mpc.model.geometry
     n = qp.n_wires
@@ -174,6 +187,7 @@ def _config_header(mpc: MPC, qp, n_grid: int, settings: dict[str, Any]) -> str:
             f"#define MPC_STEP_RECORD_IN {RECORD_IN}",
             f"#define MPC_STEP_OUT_HEADER {OUT_HEADER}",
             f"#define MPC_STEP_RECORD_OUT ({OUT_HEADER} + MPC_STEP_N_WIRES)",
+            *lqp_defines(),
             "",
             "extern const double mpc_step_dt;                     /* control period, s */",
             "extern const double mpc_step_lo[MPC_STEP_N_WIRES];   /* t_min + margin, N */",

@@ -35,9 +35,18 @@ folded in), is zero on F and is the bound multiplier on W (OSQP's sign: ``y = -g
 upper bound). The primal-dual active set step (Hintermueller, Ito, Kunisch 2002) takes the new
 working set from ``z_i = v_i - g_i / Huu_ii`` (``g_i = 0`` for free inputs): below ``lt`` ->
 lower, above ``ut`` -> upper, else free; an input with ``lt == ut`` (a failed wire) is always
-fixed. It stops when the working set repeats (then the KKT conditions hold exactly: free inputs
-inside their box, multipliers of the right sign) or after ``max_iter`` Riccati passes (status
-"not converged"; the last iterate is returned).
+fixed, and a warm start fixing an input at an infinite bound frees it. Each pass first checks
+the KKT conditions to the tolerance ``tol = KKT_TOL (1 + max |v|)`` (N): free inputs within
+``[lt - tol, ut + tol]``, ``g >= -tol Huu_ii`` on inputs at a lower bound (not ``lt == ut``),
+``g <= tol Huu_ii`` at an upper one; when they hold the pass is the optimum (converged; this
+also ends the LOWER/FREE alternation of a bound within rounding of the free optimum). Else the
+working set is renewed. The primal-dual step can cycle on non-degenerate problems (a set
+repeats after several passes, after 28 in one random case); when the new set equals one of the
+last ``HISTORY`` sets, or after ``PDAS_PASSES`` passes, the solve goes on, for good, by single
+pivots: only the first violated input (stage-major order) changes, by the same rule (Murty's
+least-index rule, finite for an LCP with a P-matrix; here finite on every random box QP
+tried, not proven for the box). A set repeated in that mode, or ``max_iter`` passes, stop the
+solve with status "not converged" (the last iterate is returned).
 
 What is cached. Between matrix refreshes the stage matrices are fixed, so :meth:`StageLQP.
 set_stages` computes the substituted matrices and the Riccati factor of the empty working set
@@ -59,12 +68,29 @@ import numpy as np
 
 from ..errors import InputError, SolverError
 
-__all__ = ["FREE", "LOWER", "UPPER", "TU_COND_MAX", "LQPResult", "StageLQP", "shift_working_set"]
+__all__ = [
+    "FREE",
+    "LOWER",
+    "UPPER",
+    "TU_COND_MAX",
+    "KKT_TOL",
+    "HISTORY",
+    "PDAS_PASSES",
+    "LQPResult",
+    "StageLQP",
+    "shift_working_set",
+]
 
 NX = 12
 FREE, LOWER, UPPER = 0, -1, 1
 #: Largest accepted condition number (1-norm, as the C computes it) of a stage's Tu = dt/dtau.
 TU_COND_MAX = 1e10
+#: Relative KKT tolerance: ``tol = KKT_TOL (1 + max |v|)`` in N (1e-7 N at 100 N deviations).
+KKT_TOL = 1e-9
+#: Working sets remembered for the cycle check (the current one included).
+HISTORY = 8
+#: Primal-dual passes after which the solve goes on by single pivots.
+PDAS_PASSES = 12
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,12 +109,17 @@ class LQPResult:
     converged: bool
 
 
-def _chol_solve(M: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``M^{-1} B`` for a symmetric positive definite M; SolverError if it is not (Cholesky)."""
+def _check_pd(M: np.ndarray) -> None:
+    """SolverError unless the symmetric M (or each of a stack) is positive definite."""
     try:
-        np.linalg.cholesky(M)  # the check; numpy's LU solve is cheaper to call than cho_solve
+        np.linalg.cholesky(M)
     except np.linalg.LinAlgError:
         raise SolverError("lqp: a stage Hessian Huu is not positive definite") from None
+
+
+def _chol_solve(M: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``M^{-1} B`` for a symmetric positive definite M; SolverError if it is not (Cholesky)."""
+    _check_pd(M)  # the check; numpy's LU solve is cheaper to call than cho_solve
     return np.linalg.solve(M, B)
 
 
@@ -107,6 +138,8 @@ class StageLQP:
         self.QH = self.Q + np.asarray(P_term, dtype=float)
         if self.Q.shape != (NX, NX) or self.QH.shape != (NX, NX) or not self.r > 0:
             raise InputError("lqp: qdiag needs 12 values, P_term 12 x 12, r > 0")
+        if not (np.isfinite(self.QH).all() and np.isfinite(self.r)):
+            raise InputError("lqp: qdiag, P_term: entries not finite")
         self._ready = False
 
     # ------------------------------------------------------------------ matrices
@@ -115,6 +148,7 @@ class StageLQP:
         substituted stages and the empty-working-set Riccati factor (cached until the next
         call). SolverError if a Tu is singular or too ill-conditioned (1-norm condition number
         > TU_COND_MAX)."""
+        self._ready = False  # a failed call leaves no stale stages behind
         H = self.H
         n = Tu.shape[-1]
         if Ad.shape != (H, NX, NX) or Bd.shape != (H, NX, n) or C.shape != (H, n, NX):
@@ -164,10 +198,7 @@ class StageLQP:
             self.K0[k], self.Kf0[k] = K, sol[:, NX:]
             self.Huu0[k], self.Hux0[k] = Huu, Hux
         self.Acl0 = self.Abar + self.Bbar @ self.K0
-        try:  # every stage Hessian positive definite (Rbar is, P_k >= 0): checked at once
-            np.linalg.cholesky(self.Huu0)
-        except np.linalg.LinAlgError:
-            raise SolverError("lqp: a stage Hessian Huu is not positive definite") from None
+        _check_pd(self.Huu0)  # every stage (Rbar is PD, P_k >= 0): checked at once
         self.AclT0 = np.ascontiguousarray(self.Acl0.transpose(0, 2, 1))
         self.huu0 = np.einsum("kii->ki", self.Huu0).copy()
         self._free_maps()
@@ -266,6 +297,36 @@ class StageLQP:
         return x, v, g, huu
 
     # ------------------------------------------------------------------ the active set
+    def _inputs(self, x0, e, lt, ut, ws0, max_iter) -> tuple[np.ndarray, ...]:
+        """The arguments of :meth:`solve` as float arrays; InputError naming a bad one (the
+        common, good case costs five reductions)."""
+        H, n = self.H, self.n
+        arrs = {"x0": x0, "e": e, "lt": lt, "ut": ut}
+        shapes = {"x0": (NX,), "e": (H, NX), "lt": (H, n), "ut": (H, n)}
+        for name in arrs:
+            arrs[name] = a = np.asarray(arrs[name], dtype=float)
+            if a.shape != shapes[name]:
+                raise InputError(f"lqp.solve: {name} has shape {a.shape}, needs {shapes[name]}")
+        x0, e, lt, ut = arrs.values()
+        ok = (
+            np.isfinite(x0).all()
+            and np.isfinite(e).all()
+            and (lt < np.inf).all()
+            and (ut > -np.inf).all()
+            and (lt <= ut).all()
+        )
+        if not ok:
+            _bad_values(arrs)
+        if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
+            raise InputError(f"lqp.solve: max_iter must be an integer >= 1, not {max_iter!r}")
+        if ws0 is None:
+            return x0, e, lt, ut, np.zeros((H, n), dtype=np.int8)
+        ws = np.asarray(ws0)
+        w8 = ws.astype(np.int8) if ws.shape == (H, n) else None
+        if w8 is None or not ((w8 == ws).all() and (np.abs(w8) <= 1).all()):
+            raise InputError(f"lqp.solve: ws0 needs shape {(H, n)} and values -1, 0, 1")
+        return x0, e, lt, ut, w8
+
     def solve(
         self,
         x0: np.ndarray,
@@ -276,31 +337,71 @@ class StageLQP:
         max_iter: int = 25,
     ) -> LQPResult:
         """The QP's optimum from ``x0`` (12), offsets ``e`` (H, 12) and tension-deviation
-        bounds ``lt <= v <= ut`` (H, n, N, ``lt <= ut``), starting from the working set
-        ``ws0`` (H, n; None: all free) for at most ``max_iter`` Riccati passes."""
+        bounds ``lt <= v <= ut`` (H, n, N, ``lt <= ut``; -inf / +inf: no bound, never NaN),
+        starting from the working set ``ws0`` (H, n; None: all free) for at most ``max_iter``
+        Riccati passes (see the module docstring for the stopping rules)."""
         if not self._ready:
             raise InputError("lqp.solve: no stage matrices (set_stages first)")
-        H, n = self.H, self.n
-        if max_iter < 1:
-            raise InputError("lqp.solve: max_iter must be >= 1")
-        if np.any(lt > ut):
-            raise InputError("lqp.solve: a lower tension bound above its upper bound")
+        x0, e, lt, ut, ws = self._inputs(x0, e, lt, ut, ws0, max_iter)
         equal = lt == ut
-        ws = np.zeros((H, n), dtype=np.int8) if ws0 is None else np.array(ws0, dtype=np.int8)
         ws[equal] = LOWER
-        converged, it = False, 0
+        ws[((ws == LOWER) & (lt == -np.inf)) | ((ws == UPPER) & (ut == np.inf))] = FREE
+        history = [ws.tobytes()]
+        converged, pivot, it = False, False, 0
         while it < max_iter:
             x, v, g, huu = self.riccati(x0, e, ws, lt, ut)
             it += 1
+            if not np.isfinite(v).all():
+                break  # overflow: not converged, no set to pivot from
+            tol = KKT_TOL * (1.0 + np.abs(v).max())
+            bad = _violations(v, g, huu, ws, lt, ut, equal, tol)
+            if not bad.any():
+                converged = True
+                break
             zi = v - g / huu
             new = np.where(zi < lt, LOWER, np.where(zi > ut, UPPER, FREE)).astype(np.int8)
             new[equal] = LOWER
-            if np.array_equal(new, ws):
-                converged = True
-                break
+            if not pivot and (new.tobytes() in history or it >= PDAS_PASSES):
+                # a cycle (or too long): single pivots from here
+                pivot, history = True, history[-1:]
+            if pivot:  # only the first violated input takes the rule's value
+                first = int(np.flatnonzero(bad)[0])
+                rule, new = new, ws.copy()
+                new.flat[first] = rule.flat[first]
             ws = new
-        du = np.einsum("kij,kj->ki", self.G, v - np.einsum("kij,kj->ki", self.C, x[:H]))
+            if pivot and ws.tobytes() in history:
+                break  # single pivots repeat a set: give up (rounding)
+            history = (history + [ws.tobytes()])[-HISTORY:]
+        du = np.einsum("kij,kj->ki", self.G, v - np.einsum("kij,kj->ki", self.C, x[:-1]))
         return LQPResult(x, du, v, -g, ws, it, converged)
+
+
+def _bad_values(arrs: dict[str, np.ndarray]) -> None:
+    """InputError naming the first argument of :meth:`StageLQP.solve` with a bad value."""
+    for name, a in arrs.items():
+        if np.isnan(a).any():
+            raise InputError(f"lqp.solve: {name} has NaN entries (no bound is +-inf)")
+    for name in ("x0", "e"):
+        if not np.isfinite(arrs[name]).all():
+            raise InputError(f"lqp.solve: {name} is not finite")
+    if np.isposinf(arrs["lt"]).any():
+        raise InputError("lqp.solve: lt has an infinite entry of the wrong sign (+inf)")
+    if np.isneginf(arrs["ut"]).any():
+        raise InputError("lqp.solve: ut has an infinite entry of the wrong sign (-inf)")
+    raise InputError("lqp.solve: lt, ut: a lower tension bound above its upper bound")
+
+
+def _violations(v, g, huu, ws, lt, ut, equal, tol) -> np.ndarray:
+    """(H, n) True where a KKT condition fails by more than ``tol`` (N): a free input outside
+    ``[lt - tol, ut + tol]``, a lower-bound multiplier ``g < -tol Huu_ii`` (not ``lt == ut``),
+    an upper-bound one ``g > tol Huu_ii``."""
+    primal = (v < lt - tol) | (v > ut + tol)
+    if not ws.any():  # all free (g = 0): the box only
+        return primal
+    primal &= ws == FREE
+    low = (ws == LOWER) & ~equal & (g < -tol * huu)
+    up = (ws == UPPER) & (g > tol * huu)
+    return primal | low | up
 
 
 def shift_working_set(ws: np.ndarray) -> np.ndarray:

@@ -741,8 +741,12 @@ class MPC(Controller):
         refresh = self._j_matrix is None or not (0 <= j - self._j_matrix < self.lin_every)
         if refresh:
             # Jacobians change every lin_every periods: refresh the matrix (and OSQP's
-            # factorisation) then, with the blocks of the window starting now.
+            # factorisation) then, with the blocks of the window starting now. The refresh
+            # index is kept only once every matrix is in place (a failed refresh is retried).
+            self._j_matrix = None
             self._assemble(j)
+            if self.qp == "riccati":
+                self._lqp.set_stages(*self._stages(j))
             self._j_matrix = j
         lb, ub = self._bounds(j, dx0, X, Xd, w, t0)
         lb.setflags(write=False)
@@ -818,8 +822,7 @@ class MPC(Controller):
     def _step_riccati(self, t, X, Xd, j, refresh, lb, ub, t0) -> np.ndarray:
         """The QP by Riccati recursion + primal-dual active set (``qp="riccati"``)."""
         Ax = None
-        if refresh:
-            self._lqp.set_stages(*self._stages(self._j_matrix))
+        if refresh:  # the stages are set in _step, before the refresh index is
             Ax = self._coo[self._perm]
             Ax.setflags(write=False)
         self.last_update = QPUpdate(j, lb, ub, Ax, None, None)

@@ -27,6 +27,8 @@ static double P0[H + 1][NX * NX], K0[H][NW * NX], Kf0[H][NW * NX], Acl0[H][NX * 
 static double Huu0[H][NW * NW], Hux0[H][NW * NX];
 /* ---- per period ------------------------------------------------------------------------- */
 static signed char ws[H][NW], nws[H][NW];
+static signed char hist[MPC_LQP_HISTORY][H][NW]; /* the last working sets (cycle check) */
+static int nhist = 0, hpos = 0;
 static int have_ws = 0;
 static double x0v[NX], ev[H][NX], lt[H][NW], ut[H][NW];
 static double Kw[H][NW * NX], kw[H][NW], Huuw[H][NW * NW], Huxw[H][NW * NX], huw[H][NW];
@@ -376,16 +378,42 @@ static int riccati_pass(void)
 }
 
 /* ---- the active set (StageLQP.solve) ------------------------------------------------------ */
-int mpc_lqp_solve(const double *lb, const double *ub, int max_iter, double du0[NW],
-                  int *iterations)
+static void hist_reset(void)
+{
+    nhist = 0;
+    hpos = 0;
+}
+
+static void hist_push(signed char (*w)[NW])
+{
+    memcpy(hist[hpos], w, sizeof hist[0]);
+    hpos = (hpos + 1) % MPC_LQP_HISTORY;
+    nhist += nhist < MPC_LQP_HISTORY;
+}
+
+static int hist_has(signed char (*w)[NW])
+{
+    int i;
+    for (i = 0; i < nhist; ++i) {
+        if (memcmp(hist[i], w, sizeof hist[0]) == 0) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* x0, offsets e and the tension bounds from OSQP's lb, ub (MPC._stage_data); 0, or
+ * MPC_LQP_BAD_INPUT for what StageLQP.solve rejects (not finite x0 / e, NaN bound, lt = +inf,
+ * ut = -inf, lt > ut) */
+static int stage_data(const double *lb, const double *ub)
 {
     const double dt = mpc_step_dt;
     const int r0 = NX + NX * H;
-    int k, i, it = 0, converged = 0;
-    double cx[NW], dv0[NW];
-    *iterations = 0;
-    if (!ready) {
-        return MPC_LQP_NO_STAGES;
+    int k, i;
+    for (i = 0; i < r0; ++i) {
+        if (!isfinite(lb[i])) {
+            return MPC_LQP_BAD_INPUT;
+        }
     }
     for (i = 0; i < NX; ++i) {
         x0v[i] = lb[i];
@@ -397,11 +425,22 @@ int mpc_lqp_solve(const double *lb, const double *ub, int max_iter, double du0[N
             ev[k][6 + i] = eq[i];
         }
         for (i = 0; i < NW; ++i) {
-            lt[k][i] = lb[r0 + NW * k + i];
-            ut[k][i] = ub[r0 + NW * k + i];
+            double l = lb[r0 + NW * k + i], u = ub[r0 + NW * k + i];
+            if (isnan(l) || isnan(u) || l == INFINITY || u == -INFINITY || l > u) {
+                return MPC_LQP_BAD_INPUT;
+            }
+            lt[k][i] = l;
+            ut[k][i] = u;
         }
     }
-    /* warm start: the previous working set shifted by one stage (the last kept) */
+    return 0;
+}
+
+/* the start: the previous working set shifted by one stage (the last kept), or all free;
+ * equal bounds fixed, an input fixed at an infinite bound freed */
+static void warm_start(void)
+{
+    int k, i;
     for (k = 0; k < H; ++k) {
         int src = k < H - 1 ? k + 1 : H - 1;
         for (i = 0; i < NW; ++i) {
@@ -410,32 +449,99 @@ int mpc_lqp_solve(const double *lb, const double *ub, int max_iter, double du0[N
     }
     for (k = 0; k < H; ++k) {
         for (i = 0; i < NW; ++i) {
-            ws[k][i] = lt[k][i] == ut[k][i] ? LOWER : nws[k][i];
+            signed char w = lt[k][i] == ut[k][i] ? LOWER : nws[k][i];
+            if ((w == LOWER && lt[k][i] == -INFINITY) || (w == UPPER && ut[k][i] == INFINITY)) {
+                w = FREE;
+            }
+            ws[k][i] = w;
         }
     }
+}
+
+/* after a pass: -2 if a v is not finite; else nws = the primal-dual rule's set and the first
+ * input (k NW + i) whose KKT condition fails by more than tol = KKT_TOL (1 + max |v|), -1 for
+ * none (StageLQP.solve's _violations) */
+static int kkt_and_rule(void)
+{
+    double vmax = 0.0, tol;
+    int k, i, first = -1, finite = 1;
+    for (k = 0; k < H; ++k) {
+        for (i = 0; i < NW; ++i) {
+            double a = fabs(vs[k][i]);
+            finite &= isfinite(vs[k][i]) != 0;
+            vmax = a > vmax ? a : vmax;
+        }
+    }
+    if (!finite) {
+        return -2;
+    }
+    tol = MPC_LQP_KKT_TOL * (1.0 + vmax);
+    for (k = 0; k < H; ++k) {
+        const double *Hu = Huup[k];
+        for (i = 0; i < NW; ++i) {
+            const double v = vs[k][i], g = gs[k][i], hu = Hu[i * NW + i];
+            const double z = v - g / hu;
+            const int eq = lt[k][i] == ut[k][i];
+            int bad;
+            signed char w = z < lt[k][i] ? LOWER : (z > ut[k][i] ? UPPER : FREE);
+            if (ws[k][i] == FREE) {
+                bad = v < lt[k][i] - tol || v > ut[k][i] + tol;
+            } else if (ws[k][i] == LOWER) {
+                bad = !eq && g < -tol * hu;
+            } else {
+                bad = g > tol * hu;
+            }
+            if (bad && first < 0) {
+                first = k * NW + i;
+            }
+            nws[k][i] = eq ? LOWER : w;
+        }
+    }
+    return first;
+}
+
+int mpc_lqp_solve(const double *lb, const double *ub, int max_iter, double du0[NW],
+                  int *iterations)
+{
+    int i, it = 0, converged = 0, pivot = 0;
+    double cx[NW], dv0[NW];
+    *iterations = 0;
+    if (!ready) {
+        return MPC_LQP_NO_STAGES;
+    }
+    if (max_iter < 1 || stage_data(lb, ub) != 0) {
+        return MPC_LQP_BAD_INPUT;
+    }
+    warm_start();
+    hist_reset();
+    hist_push(ws);
     while (it < max_iter) {
-        int same = 1, rc = riccati_pass();
+        int first, rc = riccati_pass();
         if (rc != 0) {
             return rc;
         }
         ++it;
-        for (k = 0; k < H; ++k) {
-            const double *Hu = Huup[k];
-            for (i = 0; i < NW; ++i) {
-                double z = vs[k][i] - gs[k][i] / Hu[i * NW + i];
-                signed char w = z < lt[k][i] ? LOWER : (z > ut[k][i] ? UPPER : FREE);
-                if (lt[k][i] == ut[k][i]) {
-                    w = LOWER;
-                }
-                nws[k][i] = w;
-                same &= w == ws[k][i];
-            }
-        }
-        if (same) {
-            converged = 1;
+        first = kkt_and_rule();
+        if (first < 0) {
+            converged = first == -1;
             break;
         }
+        if (!pivot && (hist_has(nws) || it >= MPC_LQP_PDAS_PASSES)) {
+            /* a cycle (or too long): single pivots from here */
+            pivot = 1;
+            hist_reset();
+            hist_push(ws);
+        }
+        if (pivot) { /* only the first violated input takes the rule's value */
+            signed char w = nws[first / NW][first % NW];
+            memcpy(nws, ws, sizeof ws);
+            nws[first / NW][first % NW] = w;
+        }
         memcpy(ws, nws, sizeof ws);
+        if (pivot && hist_has(ws)) {
+            break; /* single pivots repeat a set: give up (rounding) */
+        }
+        hist_push(ws);
     }
     have_ws = 1;
     *iterations = it;

@@ -11,7 +11,7 @@
  *   OSQP (generated, static workspace): update l, u (and A), warm start shifted, solve;
  *     or, generated with MPC(qp="riccati") (MPC_STEP_QP_RICCATI), the exact Riccati +
  *     active-set solver of mpc_lqp.c: stage matrices on a refresh, the previous working
- *     set shifted by one stage, Riccati passes until the working set repeats
+ *     set shifted by one stage, Riccati passes until the KKT conditions hold (mpc_lqp.h)
  *   solved: du_0 checked against the exact tension limits, projected if needed;
  *   not solved: last iterate (or the LQR law) projected; tau = u_ref,j + du_0.
  * Static memory only: nothing here allocates.
@@ -50,6 +50,7 @@ static int have_z = 0;                /* a previous solution to warm-start from 
 static qp_float lb[NC], ub[NC];
 #if MPC_STEP_QP_RICCATI
 static int lqp_max_iter = MPC_STEP_MAX_ITER; /* Riccati passes (mpc_step_set_max_iter) */
+static int lqp_code = 0; /* mpc_lqp's last error code (< 0), info->qp_status on an error */
 #else
 static qp_float z_prev[NZ], y_prev[NC], wx[NZ], wy[NC];
 static qp_float Ax[MPC_STEP_NNZ_A];
@@ -180,8 +181,9 @@ static int assemble(long j)
     for (k = 0; k < H; ++k) {
         lin[k] = lin_at(j + k, &rc);
     }
-    if (rc == 0 && mpc_lqp_set_stages(lin) != 0) {
-        rc = 1;
+    if (rc == 0) {
+        lqp_code = mpc_lqp_set_stages(lin);
+        rc = lqp_code != 0;
     }
     memcpy(blk0, lin_at(j, &rc), sizeof blk0);
     return rc;
@@ -659,18 +661,35 @@ int mpc_step(double t, const double X[6], const double Xd[6], const double w[6],
         return MPC_STEP_EVAL_ERROR;
     }
     refresh = j_matrix < 0 || !(j - j_matrix >= 0 && j - j_matrix < LE);
+#if MPC_STEP_QP_RICCATI
+    lqp_code = 0;
+#endif
     if (refresh) {
+        /* the refresh index only once the matrices are in place (else: again next period) */
+        j_matrix = -1;
         rc |= assemble(j);
-        j_matrix = j;
+        if (rc == 0) {
+            j_matrix = j;
+        }
     }
-    rc |= bounds(j, dx0, X, Xd, w, t0);
+    if (rc == 0) {
+        rc |= bounds(j, dx0, X, Xd, w, t0);
+    }
     if (rc != 0) {
+#if MPC_STEP_QP_RICCATI
+        if (info != NULL) {
+            info->qp_status = lqp_code; /* mpc_lqp's code (singular Tu, not PD), else 0 */
+        }
+#endif
         return MPC_STEP_EVAL_ERROR;
     }
 #if MPC_STEP_QP_RICCATI
     /* exact: Riccati passes over working sets; not converged: the last iterate's du_0 */
     k = mpc_lqp_solve(lb, ub, lqp_max_iter, du, &iterations);
     if (k < 0) {
+        if (info != NULL) {
+            info->qp_status = k; /* MPC_LQP_NO_STAGES, _BAD_INPUT, _NOT_PD */
+        }
         return MPC_STEP_EVAL_ERROR;
     }
     solved = k == 1;

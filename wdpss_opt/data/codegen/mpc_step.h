@@ -48,7 +48,9 @@
 typedef struct {
     long grid_index; /* j */
     int refreshed;   /* 1: the Jacobians and A were refreshed in this step */
-    int qp_status;   /* OSQP's status_val (1: solved); riccati: 1 converged, 2 not */
+    int qp_status;   /* OSQP's status_val (1: solved); riccati: 1 converged, 2 not; on
+                        MPC_STEP_EVAL_ERROR (riccati) the mpc_lqp code: -1 singular Tu,
+                        -2 Huu not PD, -3 no stages, -4 bad input; 0 for other errors */
     int iterations;  /* ADMM iterations; riccati: Riccati passes */
     int used_lqr;    /* 1: no finite iterate, the LQR law was projected */
     int bad_field;   /* MPC_STEP_FIELD_* when the step returned MPC_STEP_BAD_INPUT */
