@@ -23,54 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.bench_codegen import _PD_COUNT_DRIVER, GEOMETRY, _records
+from benchmarks.pd_baseline import TIME_DRIVER as _TIME_DRIVER
 from wdpss_opt import Robot
 from wdpss_opt.codegen import build, generate
 
 N_STEPS = 1000
-
-#: Wall time of wdpss_pd_step over the same records: 7 runs of REPEATS passes each, ns per step
-#: (median, min); the machine's load (uptime) matters, instruction counts do not depend on it.
-_TIME_DRIVER = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "wdpss.h"
-#define REPEATS 300
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-int main(int argc, char **argv)
-{
-    static double d[1000 * 38];
-    double zero[6] = {0.0}, tau[WDPSS_N_WIRES], sum = 0.0, ns[7];
-    struct timespec t0, t1;
-    int k, n, run, rep;
-    FILE *f = argc > 1 ? fopen(argv[1], "rb") : NULL;
-    if (f == NULL) {
-        return 2;
-    }
-    n = (int)(fread(d, sizeof(double), 1000 * 38, f) / 38);
-    fclose(f);
-    for (run = 0; run < 7; ++run) {
-        clock_gettime(CLOCK_MONOTONIC, &t0);
-        for (rep = 0; rep < REPEATS; ++rep) {
-            for (k = 0; k < n; ++k) {
-                const double *r = d + 38 * k;
-                wdpss_pd_step(r, r + 12, r + 26, r + 32, zero, tau, NULL, NULL, NULL);
-                sum += tau[0];
-            }
-        }
-        clock_gettime(CLOCK_MONOTONIC, &t1);
-        ns[run] = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (REPEATS * n);
-    }
-    qsort(ns, 7, sizeof ns[0], cmp);
-    printf("%.1f %.1f %.17g\n", ns[3], ns[0], sum);
-    return 0;
-}
-"""
 
 
 def measure(folder: Path, cflags: str) -> tuple[float, list[tuple[float, str]], str, tuple]:
