@@ -264,6 +264,7 @@ def write_mpc_qp(
     texts = {"osqp/" + name: text for name, text in osqp_texts.items()}
     texts["mpc_qp.h"] = _render_header(qp, mpc.model.geometry, opts)
     texts["mpc_qp_driver.c"] = template("mpc_qp_driver.c")
+    texts["mpc_driver.h"] = template("mpc_driver.h")
     texts["malloc_count.h"] = template("malloc_count.h")
     texts["Makefile"] = _render_makefile(sorted(texts))
     texts["README.md"] = _render_readme(qp, mpc.model.geometry)
@@ -424,7 +425,7 @@ def _render_readme(qp: QPData, g: Geometry) -> str:
             "- `osqp/`: OSQP's generated solver (embedded mode 2, matrices as parameters); "
             f"`osqp/{PREFIX}workspace.c` is the static workspace.",
             "- `mpc_qp_driver.c`: reads binary records (q, l, u, P and A values), updates, "
-            "solves, writes the solutions.",
+            "solves, writes the solutions; `mpc_driver.h`: what it shares with the step's driver.",
             "",
             "Build with `make` (C99, libm). Nothing allocates memory at run time.",
             "",

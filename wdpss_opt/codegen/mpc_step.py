@@ -272,7 +272,8 @@ def write_mpc_step(
     texts.update(_model_sources(_step_functions(mpc)))
     texts["mpc_step_config.h"] = _config_header(mpc, qp, table.shape[0], opts)
     texts["mpc_step_data.c"] = _data_source(mpc, qp)
-    names = ["mpc_step.c", "mpc_step.h", "mpc_linalg.h", "mpc_step_driver.c", "malloc_count.h"]
+    names = ["mpc_step.c", "mpc_step.h", "mpc_linalg.h", "mpc_step_driver.c", "mpc_driver.h"]
+    names.append("malloc_count.h")
     for name in names + (["mpc_lqp.c", "mpc_lqp.h"] if riccati else []):
         texts[name] = template(name)
     texts["Makefile"] = (
@@ -323,7 +324,8 @@ def _readme(qp, mpc: MPC, n_grid: int) -> str:
                 else "`osqp/`: OSQP's generated solver (static workspace)."
             ),
             f"- `reference.bin`: the reference table ({n_grid} x {12 + qp.n_wires + 6} doubles).",
-            "- `mpc_step_driver.c`: records `t, X, Xd, w` in, `rc, ..., tau` out (a pipe).",
+            "- `mpc_step_driver.c`: records `t, X, Xd, w` in, `rc, ..., tau` out (a pipe); "
+            "`mpc_driver.h` what it shares with the QP's driver.",
             "",
             "Build with `make` (C99, libm). Nothing allocates memory at run time.",
             "",

@@ -36,6 +36,8 @@
 #include <time.h>
 
 #include "mpc_qp.h"
+#define MPC_DRIVER_OSQP 1
+#include "mpc_driver.h"
 
 #define N MPC_QP_N
 #define M MPC_QP_M
@@ -48,13 +50,6 @@ static OSQPFloat qv[N], lv[M], uv[M], px[MPC_QP_NNZ_P], ax[MPC_QP_NNZ_A], x0[N],
 #include "malloc_count.h"
 static void *volatile kept;
 #endif
-
-static double now_ns(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
-}
 
 static OSQPFloat clip(double v)
 {
@@ -110,7 +105,7 @@ static OSQPInt solve_record(int flags, double *t_update, double *t_solve)
         free(kept);
     }
 #endif
-    t0 = now_ns();
+    t0 = mpc_now_ns();
     rc = osqp_update_data_vec(s, qv, lv, uv);
     first = first ? first : rc;
     if (flags & (MPC_QP_UPDATE_P | MPC_QP_UPDATE_A)) {
@@ -126,9 +121,9 @@ static OSQPInt solve_record(int flags, double *t_update, double *t_solve)
         rc = osqp_warm_start(s, x0, y0);
         first = first ? first : rc;
     }
-    t1 = now_ns();
+    t1 = mpc_now_ns();
     rc = osqp_solve(s);
-    t2 = now_ns();
+    t2 = mpc_now_ns();
 #ifdef MPC_QP_COUNT_MALLOC
     counting = 0;
 #endif
@@ -168,24 +163,6 @@ static int usage(const char *prog)
 {
     fprintf(stderr, "usage: %s [-t] [-e EPS] [-n MAX_ITER] [-T REPEATS] [FILE]\n", prog);
     return 2;
-}
-
-/* Settings given on the command line, applied once with osqp_update_settings. */
-static int apply_settings(double eps, long max_iter)
-{
-    OSQPSettings st = *MPC_QP_SOLVER.settings;
-    if (eps > 0) {
-        st.eps_abs = (OSQPFloat)eps;
-        st.eps_rel = (OSQPFloat)eps;
-    }
-    if (max_iter > 0) {
-        st.max_iter = (OSQPInt)max_iter;
-    }
-    if (osqp_update_settings(&MPC_QP_SOLVER, &st) != 0) {
-        fprintf(stderr, "error: OSQP refused the settings eps %g, max_iter %ld\n", eps, max_iter);
-        return 2;
-    }
-    return 0;
 }
 
 /* One pass over the records of fh; returns 0, or 2 on a truncated record. */
@@ -232,7 +209,7 @@ int main(int argc, char **argv)
             path = argv[i];
         }
     }
-    if ((eps > 0 || max_iter > 0) && apply_settings(eps, max_iter) != 0) {
+    if ((eps > 0 || max_iter > 0) && mpc_osqp_settings(&MPC_QP_SOLVER, eps, max_iter) != 0) {
         return 2;
     }
     if (path != NULL && (fh = fopen(path, "rb")) == NULL) {

@@ -30,7 +30,9 @@
 #if !MPC_STEP_QP_RICCATI
 #include "osqp.h"
 #include "wdpss_mpc_workspace.h"
+#define MPC_DRIVER_OSQP 1
 #endif
+#include "mpc_driver.h"
 
 static double table[(size_t)MPC_STEP_N_GRID * MPC_STEP_REF_COLS];
 static double rec[MPC_STEP_RECORD_IN];
@@ -40,13 +42,6 @@ static double out[MPC_STEP_RECORD_OUT];
 #include "malloc_count.h"
 static void *volatile kept;
 #endif
-
-static double now_ns(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
-}
 
 static int usage(const char *prog)
 {
@@ -109,19 +104,8 @@ int main(int argc, char **argv)
         return 2;
     }
 #else
-    if (eps > 0 || max_iter > 0) {
-        OSQPSettings st = *wdpss_mpc_solver.settings;
-        if (eps > 0) {
-            st.eps_abs = (OSQPFloat)eps;
-            st.eps_rel = (OSQPFloat)eps;
-        }
-        if (max_iter > 0) {
-            st.max_iter = (OSQPInt)max_iter;
-        }
-        if (osqp_update_settings(&wdpss_mpc_solver, &st) != 0) {
-            fprintf(stderr, "error: OSQP refused eps %g, max_iter %ld\n", eps, max_iter);
-            return 2;
-        }
+    if ((eps > 0 || max_iter > 0) && mpc_osqp_settings(&wdpss_mpc_solver, eps, max_iter) != 0) {
+        return 2;
     }
 #endif
     if (load_table(path) != 0) {
@@ -144,9 +128,9 @@ int main(int argc, char **argv)
             continue;
         }
 #endif
-        t0 = now_ns();
+        t0 = mpc_now_ns();
         rc = mpc_step(rec[0], rec + 1, rec + 7, rec + 13, out + MPC_STEP_OUT_HEADER, &info);
-        t1 = now_ns();
+        t1 = mpc_now_ns();
 #ifdef MPC_STEP_COUNT_MALLOC
         counting = 0;
 #endif
