@@ -53,6 +53,7 @@ import scipy.sparse as sp
 from benchmarks.common import machine, scaled, timeit
 from wdpss_opt import Robot
 from wdpss_opt.codegen import DEFAULT_KP, DEFAULT_KV, build, generate
+from wdpss_opt.tension.osqp_backend import new_osqp
 
 ROOT = Path(__file__).resolve().parent.parent
 GEOMETRY = ROOT / "problems" / "wdpss8_paper.toml"
@@ -76,7 +77,6 @@ def _records(robot: Robot, n: int) -> np.ndarray:
 
 def _osqp_sources(robot: Robot, folder: Path) -> list[str]:
     """OSQP's generated tension QP (matrices as parameters); returns compiler arguments."""
-    import osqp
 
     A = robot.structure_matrix(robot.home)
     b = -robot.gravity_wrench(robot.home)
@@ -86,7 +86,7 @@ def _osqp_sources(robot: Robot, folder: Path) -> list[str]:
     values = np.concatenate([np.r_[A[:, j], 1.0] for j in range(n)])
     Aq = sp.csc_matrix((values, indices, np.arange(0, 7 * n + 1, 7)), shape=(6 + n, n))
     lo, hi = robot.tension_min, robot.tension_max
-    solver = osqp.OSQP()
+    solver = new_osqp()  # the builtin algebra, as the generated code (no probing of others)
     solver.setup(
         sp.csc_matrix(np.eye(n)),
         -0.5 * (lo + hi),
@@ -341,9 +341,7 @@ def _python_mpc_passes(qp, rec, repeats: int) -> tuple[list[float], list[float],
     iterations of the last."""
     import time
 
-    import osqp
-
-    solver = osqp.OSQP()
+    solver = new_osqp()  # the algebra of the generated C: builtin
     solver.setup(qp.P.copy(), qp.q, qp.A.copy(), qp.l, qp.u, **qp.settings)
     upd, sol, iters = [], [], 0.0
     for _ in range(repeats):

@@ -109,6 +109,22 @@ def test_bad_measurement_and_nominal_status(robot):
     assert ctrl.status.value == "tracking-lost" and "17.19 deg" in ctrl.detail
     tau = ctrl.step(0.0, np.full(6, np.nan), np.zeros(6))
     assert ctrl.status.value == "bad-measurement" and np.all(np.isnan(tau))
+    # Only the position trips, at pitch 90 deg - 1e-6 with roll and yaw turned together by 0.1
+    # rad (the same rotation to 1e-7 rad, gimbal lock): the message gives the SO(3) angle
+    # (scipy), not the Euler-angle bound (0.2 rad, within the limit) that skipped it.
+    from scipy.spatial.transform import Rotation
+
+    ref = robot.home + np.r_[0.0, 0.0, 0.0, 0.0, math.pi / 2 - 1e-6, 0.0]
+    ctrl.reset(robot, SetPoint(ref, 1.0), 1e-3)
+    X = ref + np.r_[0.0, 0.0, 0.6, 0.1, 0.0, 0.1]
+    exact = (
+        Rotation.from_euler("ZYX", ref[[5, 4, 3]]).inv() * Rotation.from_euler("ZYX", X[[5, 4, 3]])
+    ).magnitude()
+    assert exact < 1e-6
+    ctrl.step(0.0, X, np.zeros(6))
+    assert ctrl.status.value == "tracking-lost" and "pose error 0.6 m, " in ctrl.detail
+    shown = float(re.search(r"0\.6 m, ([-\d.e+]+) deg", ctrl.detail).group(1))
+    assert shown == pytest.approx(np.degrees(exact), abs=1e-6)
 
 
 def test_cli_track_prints_the_status(setup, capsys, tmp_path):
@@ -296,6 +312,8 @@ def test_simulate_refuses_what_cannot_be_computed(robot):
         ({"duration": 1e7}, "1e+10 control periods"),
         ({"substeps": 10**8}, "substeps: must be a whole number 1 .. 100"),
         ({"substeps": 2.5}, "substeps: must be a whole number"),
+        ({"divergence": float("nan")}, "divergence: must be > 0 (m, rad), got nan"),
+        ({"divergence": 0.0}, "divergence: must be > 0"),
     ]:
         with pytest.raises(InputError, match=re.escape(words)):
             sim.simulate(robot, ComputedTorque(), ref, **kw)

@@ -784,6 +784,30 @@ def test_osqp_settings_osqp_rejects_are_named(robot, settings, field, why):
     assert ok.ok and np.abs(ok.tensions - exact.tensions).max() < 1e-6
 
 
+@pytest.mark.parametrize(
+    "settings, error, why",
+    [
+        ({"eps_abs": float("nan")}, "SolverError", r"osqp_settings\.eps_abs = nan: must be finite"),
+        ({"sigma": float("inf")}, "SolverError", r"osqp_settings\.sigma = inf: must be finite"),
+        ({"max_iter": True}, "SolverError", r"max_iter = True: a number is needed, not a bool"),
+        ({"warm_starting": False}, "InputError", r"warm_starting = False contradicts warm_start"),
+    ],
+)
+def test_osqp_settings_that_osqp_would_take_wrongly(robot, settings, error, why):
+    """Settings OSQP accepts but runs wrongly: a NaN tolerance or an infinite sigma ran every
+    pose to the iteration cap (7.8 ms instead of 1), True was taken as max_iter = 1, and
+    warm_starting was silently replaced by the warm_start argument; each is now a typed error
+    naming the setting. The default ``verbose = False`` given explicitly is accepted (it was
+    passed to OSQP twice) and solves to the polygon's answer."""
+    from wdpss_opt import errors
+
+    with pytest.raises(getattr(errors, error), match=why):
+        T.TensionSolver(robot, osqp_settings=settings)
+    ok = T.TensionSolver(robot, osqp_settings={"verbose": False}).solve(robot.home)
+    exact = T.TensionSolver(robot, solver="polygon").solve(robot.home)
+    assert ok.ok and np.abs(ok.tensions - exact.tensions).max() < 1e-6
+
+
 def test_osqp_instances_never_probe_other_algebras(robot, monkeypatch):
     """Every OSQP the package makes names the builtin algebra: ``osqp.OSQP()`` without it imports
     the CUDA and MKL modules on each call to see whether they exist (0.65 ms a time). With the

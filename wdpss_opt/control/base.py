@@ -320,6 +320,7 @@ class Controller:
         da = euler_angle_distance(x[3:], xr[3:], lim_a)
         if dp <= lim_p and da <= lim_a:
             return ""
+        da = euler_angle_distance(x[3:], xr[3:])  # the angle itself: `da` may be the bound
         return (
             f"{self.name}: tracking lost at t = {t:.6g} s: pose error {dp:.4g} m, "
             f"{np.degrees(da):.4g} deg (limit {lim_p:g} m, {np.degrees(lim_a):.4g} deg)"
@@ -385,7 +386,7 @@ class Distributor:
         self.backend = backend
 
     def _setup_osqp(self, n: int) -> None:
-        from ..tension.osqp_backend import new_osqp
+        from ..tension.osqp_backend import DEFAULT_SETTINGS, new_osqp
 
         P = sp.eye(n, format="csc")
         A = sp.vstack([sp.csc_matrix(np.ones((6, n))), sp.eye(n)], format="csc")
@@ -405,7 +406,7 @@ class Distributor:
             polishing=True,
             eps_abs=1e-6,
             eps_rel=1e-6,
-            max_iter=4000,
+            max_iter=DEFAULT_SETTINGS["max_iter"],  # 4000 stopped short of solvable poses
             warm_starting=True,
             polish_refine_iter=3,
         )

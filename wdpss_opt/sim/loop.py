@@ -168,6 +168,10 @@ def simulate(
     try:
         rate, K, substeps = check_run(rate, T, substeps)
         wires = check_wires(wires, unilateral)
+        if isinstance(divergence, bool) or not (
+            isinstance(divergence, (int, float, np.number)) and divergence > 0
+        ):  # NaN too: a NaN limit would never stop a run
+            raise InputError(f"divergence: must be > 0 (m, rad), got {divergence!r}")
     except InputError as exc:
         raise InputError(f"simulate: {exc}") from None
     T = float(T)

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..rotations import attack_angle, rot_zyx_np, rotation_angle
+from ..rotations import attack_angle, rot_zyx_np, rotation_angle, wrap_angles_np
 from ..signals import ControllerStatus
 from .events import ContactEvent, SlackEvent
 
@@ -222,9 +222,9 @@ class SimResult:
         return attack_angle(self.R)
 
     def attack_error(self) -> np.ndarray:
-        """Attack angle minus the reference's (rad), wrapped to (-pi, pi]."""
-        d = attack_angle(self.R) - attack_angle(self.R_ref)
-        return (d + np.pi) % (2 * np.pi) - np.pi
+        """Attack angle minus the reference's (rad), wrapped to [-pi, pi)
+        (:func:`~wdpss_opt.rotations.wrap_angles_np`)."""
+        return wrap_angles_np(attack_angle(self.R) - attack_angle(self.R_ref))
 
     def orientation_error(self) -> np.ndarray:
         """SO(3) error angle |log(R_ref^T R)| (rad) per period (atan2 form, exact when small)."""

@@ -14,9 +14,11 @@ the public wrapper is used.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import InputError, SolverError
 from .backend import Attempt, Backend, Outcome
 from .check import kkt_system
 from .problem import Spec
@@ -84,6 +86,11 @@ class OsqpBackend(Backend):
         self.fast_path_requested = bool(fast_path)
         n = spec.n
         self.settings = dict(DEFAULT_SETTINGS, **(settings or {}))
+        if "warm_starting" in (settings or {}) and bool(settings["warm_starting"]) != warm_start:
+            raise InputError(
+                f"osqp_settings.warm_starting = {settings['warm_starting']!r} contradicts "
+                f"warm_start={warm_start!r}: set warm_start instead"
+            )
         self.settings["warm_starting"] = bool(warm_start)
         for key in settings or {}:  # fail now, naming the setting, not at the first solve
             check_setting(key, self.settings[key])
@@ -189,11 +196,16 @@ def check_setting(key: str, value) -> None:
     rejects the setting (unknown name, wrong type, invalid value), probed on a 1-variable QP."""
     import scipy.sparse as sp
 
+    default = DEFAULT_SETTINGS.get(key)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SolverError(f"osqp_settings.{key} = {value!r}: must be finite")
+    if isinstance(value, bool) and default is not None and not isinstance(default, bool):
+        raise SolverError(f"osqp_settings.{key} = {value!r}: a number is needed, not a bool")
     try:
         probe = new_osqp()
         probe.setup(
             sp.csc_matrix([[1.0]]), np.zeros(1), sp.csc_matrix([[1.0]]), -np.ones(1), np.ones(1),
-            verbose=False, **{key: value},
+            **{"verbose": False, key: value},
         )  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - OSQP raises OSQPException, TypeError, ValueError
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
