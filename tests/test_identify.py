@@ -107,10 +107,8 @@ def test_monte_carlo_95_percent_intervals_hold_the_truth():
     assert len({r.combined[1].estimate for r in mc.runs}) == 100
 
 
-def test_cli_identify_writes_json_and_plots(tmp_path, capsys):
-    """``wdpss-opt identify`` on a short noise-off test with ``--seeds 2`` (two processes):
-    the JSON's estimates meet the aero file's values, and the two seeds, which change only the
-    noise, agree exactly."""
+def _quick_file(tmp_path) -> Path:
+    """A short noise-off forced-oscillation test file (one 3 Hz cycle at 200 Hz)."""
     data = tomllib.loads(PITCH.read_text())
     data.update(
         geometry=str(ROOT / "problems" / "wdpss8_paper.toml"),
@@ -124,6 +122,14 @@ def test_cli_identify_writes_json_and_plots(tmp_path, capsys):
     lines += ["[noise]"] + [f"{k} = {v}" for k, v in data["noise"].items()]
     path = tmp_path / "quick.toml"
     path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_cli_identify_writes_json_and_plots(tmp_path, capsys):
+    """``wdpss-opt identify`` on a short noise-off test with ``--seeds 2`` (two processes):
+    the JSON's estimates meet the aero file's values, and the two seeds, which change only the
+    noise, agree exactly."""
+    path = _quick_file(tmp_path)
     out = tmp_path / "out" / "pitch.json"
     args = ["identify", str(path), "--json", str(out), "--plot", str(tmp_path / "p")]
     assert main([*args, "--seeds", "2"]) == 0
@@ -143,6 +149,23 @@ def test_cli_identify_writes_json_and_plots(tmp_path, capsys):
     for suffix in ("hysteresis", "derivatives"):
         png = tmp_path / f"p_{suffix}.png"
         assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 20_000
+
+
+def test_cli_identify_names_the_file_that_failed_to_write(tmp_path, capsys, monkeypatch):
+    """A write failing after the checks (disk full): the one-line error names the option and
+    the file that failed, the second plot here, not --json (written fine) or the first plot."""
+    from wdpss_opt.identify import plots
+
+    def full(result, path):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(plots, "plot_derivatives", full)
+    out, stem = tmp_path / "pitch.json", tmp_path / "p"
+    args = ["identify", str(_quick_file(tmp_path)), "--json", str(out), "--plot", str(stem)]
+    assert main([*args, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: --plot: writing {stem}_derivatives.png failed: No space left on device\n"
+    assert json.loads(out.read_text())["derivatives"]
 
 
 def test_cli_identify_bad_file_is_one_line_error(tmp_path, capsys):

@@ -244,7 +244,9 @@ def euler_angle_distance(a, b, limit: float | None = None) -> float:
     ``R = Rz Ry Rx`` is a rotation by its angle and the metric is bi-invariant); when that sum
     is at most ``limit`` it is returned (about 20 times cheaper on plain floats than the exact
     angle), else the exact :func:`rotation_angle`. So ``euler_angle_distance(a, b, lim) > lim``
-    exactly when the angle exceeds ``lim``; with ``limit=None`` the angle is exact.
+    exactly when the angle exceeds ``lim``; with ``limit=None`` the angle is exact. A NaN or
+    infinite angle gives NaN (then ``> lim`` and ``<= lim`` are both False: callers test
+    finiteness first, or read "not within" as lost).
     """
     x, y = [float(v) for v in a], [float(v) for v in b]
     bound = sum(abs((x[i] - y[i] + math.pi) % (2 * math.pi) - math.pi) for i in range(3))

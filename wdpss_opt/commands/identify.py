@@ -75,20 +75,21 @@ def run(args: argparse.Namespace) -> int:
     doc = result.to_dict()
     if mc is not None:
         doc["monte_carlo"] = monte_carlo_dict(mc)
-    try:
-        if args.json:
-            import json
+    if args.json:
+        import json
 
+        try:
             Path(args.json).write_text(json.dumps(doc, indent=1))
-        if plots:
-            from ..identify.plots import plot_derivatives, plot_hysteresis
+        except OSError as exc:
+            raise write_failed("--json", args.json, exc) from None
+    if plots:
+        from ..identify.plots import plot_derivatives, plot_hysteresis
 
-            plot_hysteresis(result, plots[0])
-            plot_derivatives(result, plots[1])
-    except OSError as exc:
-        raise write_failed(
-            "--json" if args.json else "--plot", args.json or plots[0], exc
-        ) from None
+        for plot, path in zip((plot_hysteresis, plot_derivatives), plots, strict=True):
+            try:
+                plot(result, path)
+            except OSError as exc:  # the file that failed, under the option that named it
+                raise write_failed("--plot", path, exc) from None
     if not args.quiet:
         for p in ([args.json] if args.json else []) + [str(p) for p in plots]:
             print(f"wrote {p}")
