@@ -258,6 +258,32 @@ def test_stuck_rule_is_not_fooled_by_load_cell_noise(robot, monkeypatch):
     assert len(run(0.0)) > 0
 
 
+def test_a_bad_period_is_not_a_fault(robot, monkeypatch):
+    """A NaN pose measurement (status bad-measurement) and a controller step that returns NaN
+    (non-finite-output: the monitor is handed that NaN command) are no wire faults: the monitor
+    reads the controller's own non-finite values as unknown (no error, no detection; before, the
+    NaN command raised InputError inside the run), and the balanced readings after them give
+    no stuck winch either."""
+    ref = Ramp(math.radians(-5), math.radians(5), 0.157, 0.3, X0=robot.home)
+    ctrl = make_controller("paper-pd")
+    ctrl.fault_monitor = FaultMonitor()
+    ctrl.reset(robot, ref, DT)
+    plain_step = ctrl._step
+    monkeypatch.setattr(
+        ctrl, "_step", lambda t, X, Xd: np.full(8, np.nan) if t == 30 * DT else plain_step(t, X, Xd)
+    )
+    lw = robot.call("lengths", robot.home)[0].copy()
+    statuses = set()
+    for k in range(60):
+        X = np.full(6, np.nan) if k == 20 else robot.home
+        tau = ctrl.step(k * DT, X, np.zeros(6))
+        statuses.add(ctrl.status.value)
+        t = np.where(np.isfinite(tau), tau, 50.0)
+        ctrl.observe_wires((k + 1) * DT, t, lw)
+    assert {"bad-measurement", "non-finite-output"} <= statuses
+    assert ctrl.fault_log == [] and ctrl.fault_monitor.detections == []
+
+
 def test_break_rule_edges_and_bad_measurements(robot):
     """With tension_min = 0 a break is still found (the threshold's floor, BREAK_TENSION_FLOOR,
     0.5 N: 0.5 tension_min alone would ask for a negative reading); BREAK_PERIODS means

@@ -173,16 +173,21 @@ class FaultMonitor:
         """The response to a fault of ``wire`` (0-based)."""
         return self.responses.get(int(wire), self.response)
 
-    def _vector(self, name: str, value, may_be_none: bool = False) -> np.ndarray | None:
-        """``value`` as a finite (n,) float array, or InputError naming ``name``."""
-        if value is None and may_be_none:
+    def _vector(self, name: str, value, optional: bool = False) -> np.ndarray | None:
+        """``value`` as a finite (n,) float array (X: 6), or InputError naming ``name``. An
+        ``optional`` one (the controller's own planned tensions, pose, command) that is None or
+        not finite, as after a bad measurement, is None: not known, so not used."""
+        if value is None and optional:
             return None
         a = np.asarray(value, dtype=float)
         size = 6 if name == "X" else self._n
-        if a.shape != (size,) or not np.all(np.isfinite(a)):
+        finite = bool(np.all(np.isfinite(a)))
+        if a.shape == (size,) and not finite and optional:
+            return None
+        if a.shape != (size,) or not finite:
             raise InputError(
                 f"FaultMonitor.update: {name} must be {size} finite numbers, got shape "
-                f"{a.shape}{'' if np.all(np.isfinite(a)) else ' with a non-finite value'}"
+                f"{a.shape}{'' if finite else ' with a non-finite value'}"
             )
         return a
 
@@ -198,14 +203,15 @@ class FaultMonitor:
         """One period's measurements (N, m), the controller's last planned tensions (N), its
         last measured pose and its last command ``tau`` (N, applied over the period these
         measurements end; None before its first step); returns the new detections
-        ``(wire, kind)``. InputError for arrays of the wrong size or with a non-finite value."""
+        ``(wire, kind)``. InputError for arrays of the wrong size, or measurements with a
+        non-finite value; a non-finite planned tension, pose or command counts as unknown."""
         if self._model is None:
             raise InputError("FaultMonitor.update called before reset")
         t_meas = self._vector("tensions", tensions)
         lw = self._vector("drum_lengths", drum_lengths)
-        planned = self._vector("planned", planned, may_be_none=True)
-        X = self._vector("X", X, may_be_none=True)
-        tau = self._vector("tau", tau, may_be_none=True)
+        planned = self._vector("planned", planned, optional=True)
+        X = self._vector("X", X, optional=True)
+        tau = self._vector("tau", tau, optional=True)
         new: list[tuple[int, str]] = []
         if planned is not None and X is not None:
             low = (t_meas < self._t_break) & (planned >= 2.0 * self._t_break)
@@ -235,6 +241,8 @@ class FaultMonitor:
             tau_before = tau if self._tau_prev is None else self._tau_prev
             force = self._t_prev - 0.5 * (tau_before + tau) - 0.5 * self._b * (self._v_prev + v)
             self._S = self._S + self._dt * force
+        elif self._t_prev is not None:  # no command known for this period: spells start again
+            self._still[:] = 0
         D = self._S - self._m * v
         found = np.zeros(0, dtype=int)
         if self._lw_prev is not None and tau is not None:
