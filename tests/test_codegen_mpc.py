@@ -22,7 +22,7 @@ import numpy as np
 import osqp
 import pytest
 import scipy.sparse as sp
-from conftest import PAPER, PROBLEMS
+from conftest import PAPER, PROBLEMS, clarabel_qp
 
 from wdpss_opt import Robot
 from wdpss_opt.codegen import CodegenError, build
@@ -108,24 +108,7 @@ def built(sweep, tmp_path_factory):
 
 def _independent(qp: QPData) -> np.ndarray:
     """Clarabel (interior point) on the same QP: equalities, then both sides of the rest."""
-    eq = qp.l == qp.u
-    A = qp.A.tocsr()
-    G = sp.vstack([A[~eq], -A[~eq]]).tocsc()
-    h = np.r_[qp.u[~eq], -qp.l[~eq]]
-    x = qpsolvers.solve_qp(
-        qp.full_P(),
-        qp.q,
-        G,
-        h,
-        A[eq].tocsc(),
-        qp.l[eq],
-        solver="clarabel",
-        tol_gap_abs=1e-12,
-        tol_gap_rel=1e-12,
-        tol_feas=1e-12,
-    )
-    assert x is not None, "clarabel failed"
-    return x
+    return clarabel_qp(qp)
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:

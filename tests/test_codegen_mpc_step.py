@@ -202,17 +202,24 @@ def test_bad_input_names_the_field(gen):
         run_mpc_step(gen.res, t[:2], X[:2], Xd[:2], w[:2])
 
 
-def test_no_allocation_in_the_step(gen):
-    t, X, Xd, _, _ = gen.py.arrays()
+def _counted_run(g, self_test: bool) -> str:
+    """The malloc-counting driver of ``g`` on its first 40 measured states (and the counter's
+    self-test record, one malloc and one free, when ``self_test``): what it reports."""
+    t, X, Xd, _, _ = g.py.arrays()
     rec = np.hstack([t[:40, None], X[:40], Xd[:40], np.zeros((40, 6))])
-    rec = np.vstack([rec, np.r_[-1e300, np.zeros(18)]])  # the counter's self-test record
+    if self_test:
+        rec = np.vstack([rec, np.r_[-1e300, np.zeros(18)]])
     proc = subprocess.run(
-        [str(gen.folder / "mpc_step_driver_malloc"), str(gen.res.table)],
+        [str(g.folder / "mpc_step_driver_malloc"), str(g.res.table)],
         input=rec.tobytes(),
         capture_output=True,
         check=True,
     )
-    assert proc.stderr.decode().strip() == "records 41 allocations 2"
+    return proc.stderr.decode().strip()
+
+
+def test_no_allocation_in_the_step(gen):
+    assert _counted_run(gen, self_test=True) == "records 41 allocations 2"
     out = subprocess.run(
         ["nm", "-u", str(gen.folder / "libmpcstep.a")], capture_output=True, text=True
     ).stdout
@@ -353,15 +360,7 @@ def test_riccati_fallback_when_the_cap_is_hit(gen_lqp, gen):
 
 
 def test_riccati_step_does_not_allocate(gen_lqp):
-    t, X, Xd, _, _ = gen_lqp.py.arrays()
-    rec = np.hstack([t[:40, None], X[:40], Xd[:40], np.zeros((40, 6))])
-    proc = subprocess.run(
-        [str(gen_lqp.folder / "mpc_step_driver_malloc"), str(gen_lqp.res.table)],
-        input=rec.tobytes(),
-        capture_output=True,
-        check=True,
-    )
-    assert proc.stderr.decode().strip() == "records 40 allocations 0"
+    assert _counted_run(gen_lqp, self_test=False) == "records 40 allocations 0"
 
 
 def test_riccati_constants_have_one_home(gen_lqp):

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
-from conftest import PROBLEMS
-from qpsolvers import solve_qp
+from conftest import PROBLEMS, clarabel, clarabel_qp
 
 from wdpss_opt.control.base import ControllerOptionError
 from wdpss_opt.control.lqp import FREE, LOWER, UPPER, StageLQP
@@ -44,40 +42,6 @@ def _perturbed(setup, t: float, scale: float, seed: int) -> tuple[np.ndarray, np
     rng = np.random.default_rng(seed)
     X, Xd, _, _ = setup.reference.sample(t)
     return X + np.r_[rng.normal(0, scale, 3), rng.normal(0, 3 * scale, 3)], Xd
-
-
-def _split(qp):
-    """The OSQP-form QP as equalities (rows with l == u) and two-sided inequalities."""
-    A = qp.A.toarray()
-    eq = qp.l == qp.u
-    return A, eq
-
-
-def _reference_solution(qp) -> np.ndarray:
-    """Clarabel (interior point) on the QP data, tight tolerances."""
-    A, eq = _split(qp)
-    G = np.vstack([A[~eq], -A[~eq]])
-    h = np.r_[qp.u[~eq], -qp.l[~eq]]
-    return _clarabel(qp.full_P(), qp.q, G, h, A[eq], qp.l[eq])
-
-
-def _clarabel(P, q, G, h, Aeq, beq) -> np.ndarray:
-    """min 1/2 z'Pz + q'z s.t. G z <= h, Aeq z = beq by Clarabel (interior point, through
-    qpsolvers), tight tolerances: the independent reference of these tests."""
-    z = solve_qp(
-        sp.csc_matrix(P),
-        q,
-        sp.csc_matrix(G),
-        h,
-        sp.csc_matrix(Aeq),
-        beq,
-        solver="clarabel",
-        tol_gap_abs=1e-12,
-        tol_gap_rel=1e-12,
-        tol_feas=1e-12,
-    )
-    assert z is not None, "Clarabel found no solution: the reference QP is missing"
-    return z
 
 
 def _solve_again(m: MPC):
@@ -123,7 +87,7 @@ def test_optimum_equals_an_interior_point_solver_and_kkt_holds(setup, scale, mar
         X, Xd = _perturbed(setup, t, scale, seed=k)
         m.step(t, X, Xd)
         assert m.status is ControllerStatus.OK
-        ref = _reference_solution(m.qp_data(current=True))
+        ref = clarabel_qp(m.qp_data(current=True))
         err = np.abs(m._z - ref).max() / (1 + np.abs(ref).max())
         assert err < 1e-6, err
         res, lt, ut = _solve_again(m)
@@ -201,7 +165,7 @@ def test_equal_bounds_are_always_fixed_and_match_an_interior_point_solver(setup)
     r0 = 12 + 12 * H
     l_new[r0:], u_new[r0:] = lt.ravel(), ut2.ravel()
     qp = m.qp_data(current=True).with_values(l=l_new, u=u_new)
-    ref = _reference_solution(qp)
+    ref = clarabel_qp(qp)
     z = np.r_[res.x.ravel(), res.du.ravel()]
     assert np.abs(z - ref).max() / (1 + np.abs(ref).max()) < 1e-6
 
@@ -230,7 +194,7 @@ def test_fallback_when_the_active_set_is_capped(setup):
     m2 = _mpc(setup, margin=53.0)
     m2.step(0.5, X, Xd)
     assert m2.status is ControllerStatus.OK
-    ref = _reference_solution(m2.qp_data(current=True))
+    ref = clarabel_qp(m2.qp_data(current=True))
     assert np.abs(m2._z - ref).max() / (1 + np.abs(ref).max()) < 1e-6
 
 
@@ -313,7 +277,7 @@ def _dense_box_qp(stages, x0, e, lt, ut) -> np.ndarray:
     fu, fl = np.isfinite(hi), np.isfinite(lo)
     G = np.vstack([Ain[fu], -Ain[fl]])
     h = np.r_[hi[fu], -lo[fl]]
-    return _clarabel(P, np.zeros(nz), G, h, Aeq, beq)
+    return clarabel(P, np.zeros(nz), G, h, Aeq, beq)
 
 
 def _stage_problem(seed: int, Hs: int = 6, n: int = 4):
@@ -451,7 +415,7 @@ def test_mpc_retries_a_failed_riccati_refresh(setup, monkeypatch):
     monkeypatch.setattr(m._lqp, "set_stages", good)
     m.step(t_next + DT, X, Xd)
     assert m.status is ControllerStatus.OK and m._j_matrix is not None
-    ref = _reference_solution(m.qp_data(current=True))
+    ref = clarabel_qp(m.qp_data(current=True))
     assert np.abs(m._z - ref).max() / (1 + np.abs(ref).max()) < 1e-6
 
 
